@@ -1,0 +1,66 @@
+"""Benchmark: per-phase wall time of oracle trials and the control loop's real-time factor.
+
+    python -m simassembly.bench_trial --task bread --trials 10
+
+Prints the median of each phase (build, predict, plan, simulate, check) over
+the trials, the real-time factor of the control loop (simulated seconds per
+wall second of the simulate phase, no rendering), the raw mj_step cost of the
+scene, and the total wall time of the trials.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+
+import mujoco
+
+from .policies import make_policy
+from .tasks import get_task
+from .trial import run_trial
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m simassembly.bench_trial")
+    p.add_argument("--task", default="bread")
+    p.add_argument("--trials", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    a = p.parse_args(argv)
+    task = get_task(a.task)
+    policy = make_policy("oracle")
+    t0 = time.perf_counter()
+    results = [run_trial(task, policy, a.seed + i) for i in range(a.trials)]
+    total = time.perf_counter() - t0
+    phases = ["build", "predict", "plan", "simulate", "check"]
+    print(f"task {a.task}, {a.trials} oracle trials, {sum(r.success for r in results)} successes")
+    print("| phase | median [s] | max [s] |\n|---|---|---|")
+    for ph in phases:
+        xs = [r.timings[ph] for r in results if ph in r.timings]
+        if xs:
+            print(f"| {ph} | {statistics.median(xs):.3f} | {max(xs):.3f} |")
+    rtf = [r.sim_time / r.timings["simulate"] for r in results if r.timings.get("simulate")]
+    if rtf:
+        print(f"control-loop real-time factor: median {statistics.median(rtf):.1f}x (min {min(rtf):.1f}x, max {max(rtf):.1f}x)")
+    # raw physics cost of the same scene
+    from .pairs import generate_pair
+    from .scene import build_scene
+    from .trial import trial_rng
+
+    pair = generate_pair(task.name, task.generator, task.test_seeds[0], task.shape_ranges)
+    scene = build_scene(task, pair, trial_rng(0))
+    n = 2000
+    ts = []
+    for _ in range(3):
+        t = time.perf_counter()
+        mujoco.mj_step(scene.model, scene.data, nstep=n)
+        ts.append((time.perf_counter() - t) / n)
+    step = statistics.median(ts)
+    print(f"raw mj_step: {step * 1e6:.1f} us/step -> {scene.model.opt.timestep / step:.0f}x real time")
+    print(f"total wall time of {a.trials} trials: {total:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

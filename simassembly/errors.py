@@ -1,0 +1,33 @@
+"""The project's exceptions: one root, a subclass per kind of bad input or failure."""
+
+from __future__ import annotations
+
+from typing import Iterable
+
+
+class SimAssemblyError(Exception):
+    """Root of every error simassembly raises on purpose."""
+
+
+class ConfigError(SimAssemblyError):
+    """A task file, a flag or a config value is malformed or out of range."""
+
+
+class UnknownNameError(ConfigError):
+    """A name (task, policy, joint, site...) is not one of the valid choices."""
+
+    def __init__(self, kind: str, name: str, choices: Iterable[str]):
+        self.kind, self.name, self.choices = kind, name, sorted(choices)
+        super().__init__(f"unknown {kind} {name!r}; valid choices: {', '.join(self.choices)}")
+
+
+class CheckpointError(SimAssemblyError):
+    """A policy checkpoint is missing or corrupt."""
+
+
+class PlanningError(SimAssemblyError):
+    """No feasible grasp or waypoint (IK failed, unreachable pose). ``reason`` names it."""
+
+    def __init__(self, reason: str, detail: str = ""):
+        self.reason = reason
+        super().__init__(f"{reason}: {detail}" if detail else reason)

@@ -1,0 +1,96 @@
+"""What a pair generator produces: two parts in the canonical assembled frame, plus what a robot needs.
+
+Frames
+------
+Both parts' meshes are expressed in one *canonical assembled frame* (the
+paper's canonical pose): the assembled pair rests on the XY plane with its
+lowest point at z=0 and +Z through the geometric centre of B's base. Plug is
+the exception: the socket's back lies on the wall plane y=0, A inserts along
+-y. Each part's MuJoCo body frame *is* this canonical frame, so a part's body
+pose ``T_world_part`` is the pose a policy must recover, and assembled means
+``T_world_a == T_world_b``.
+
+TCP frame (shared with ``simassembly.robot``): origin midway between the
+finger pads' inner faces, +z the approach direction (out of the flange,
+towards the object), +y along the closing line (pad to pad), x = y cross z.
+A parallel-jaw grasp is unchanged by a 180-degree turn about z; the planner
+adds that equivalent itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+import trimesh
+
+from ..geometry import Symmetry
+
+
+@dataclass(frozen=True)
+class Part:
+    """One rigid object (or a static prop) with its meshes in the canonical assembled frame.
+
+    ``collision``: convex pieces (each a watertight convex trimesh) that MuJoCo
+    collides; ``None`` means "run CoACD on ``mesh``" (cached, see
+    ``simassembly.pairs.collision``). ``mass`` [kg], ``friction``: sliding
+    friction coefficient, ``rgba`` colour.
+    """
+
+    name: str
+    mesh: trimesh.Trimesh
+    mass: float
+    friction: float = 0.8
+    rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
+    collision: tuple[trimesh.Trimesh, ...] | None = None
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """A grasp on A: ``T_a_tcp`` places the TCP frame in A's canonical frame.
+
+    ``width`` [m] is the object's width between the pads at this grasp; the
+    planner opens to ``width + pre_grasp_margin`` before closing.
+    """
+
+    T_a_tcp: np.ndarray
+    width: float
+
+
+@dataclass(frozen=True)
+class RestPose:
+    """A way A starts a trial: ``T_support_a`` places A's canonical frame on its support.
+
+    The support frame sits on the tabletop (z=0 is the table surface) and is
+    given a random position and yaw by the scene. With ``stand`` set, the
+    stand (a static prop, its mesh in the support frame) is placed there too
+    and A rests on it, e.g. a bread slice standing in a rack.
+    """
+
+    T_support_a: np.ndarray
+    stand: Part | None = None
+
+
+@dataclass(frozen=True)
+class ObjectPair:
+    """One generated pair: B (receiver) and A (fitting part), assembled, with robot annotations.
+
+    ``insertion_axis``: unit vector in the canonical frame along which A moves
+    in its last approach (cup/flower/bread: (0,0,-1); plug: (0,-1,0)).
+    ``features``: named scalars the task's physical success check reads (each
+    generator documents its keys), e.g. ``slot_top_z`` [m].
+    ``params``: the sampled generator parameters, for reports.
+    """
+
+    task: str
+    shape_seed: int
+    a: Part
+    b: Part
+    symmetry_a: Symmetry
+    symmetry_b: Symmetry
+    grasps: tuple[Grasp, ...]
+    rest_poses: tuple[RestPose, ...]
+    insertion_axis: np.ndarray
+    features: Mapping[str, float] = field(default_factory=dict)
+    params: Mapping[str, float] = field(default_factory=dict)

@@ -1,0 +1,137 @@
+"""Plug: a plug (A) into a wall socket (B).
+
+Shape (canonical assembled frame, metres): the wall is the plane y=0. B is a
+square socket plate ``socket_size`` (x and z, centred on x=z=0) and
+``socket_thickness`` deep (y from 0 to the face at ``socket_face_y``;
+raised where needed to keep >= 3 mm behind the holes), with two rectangular
+blind holes at x = +-pin_spacing/2 whose section is the pin's plus
+``hole_clearance`` per side and whose depth is ``pin_length +
+hole_extra_depth``. A is a plug: a body (``body_width`` along x,
+``body_height`` along z, ``body_length`` along y, its y-parallel edges
+chamfered by ``body_chamfer``), front face on the socket face, and two flat
+pins (``pin_width`` along x, ``pin_thickness`` along z, ``pin_length``
+long) along -y, flat in the xy plane (wide along x, so a turn about the
+pins' axis jams them), fully in the holes, their tips tapered by ``pin_chamfer``
+per side over the last 1.5 mm. B is static (fixed to the wall).
+
+Exact convex pieces: socket = back slab + 7 boxes round the holes; plug =
+body + 2 pins.
+
+Parameter keys ([lo, hi], metres): ``socket_size``, ``socket_thickness``,
+``pin_thickness``, ``pin_width``, ``pin_length``, ``pin_spacing``
+(centre to centre), ``hole_clearance``, ``hole_extra_depth``,
+``pin_chamfer``, ``body_width``, ``body_height``, ``body_length``,
+``body_chamfer``.
+
+Grasp: from above on the body, TCP z = canonical -z, TCP y = canonical x
+(closing across the body width), TCP at the body's middle along y (pads
+>= 9 mm behind the front face) and at a height that puts the pads' lowest
+point 5 mm above the body's bottom; width = body width.
+Rest pose: the plug on the table as oriented canonically (body bottom on
+z=0, pins horizontal in the air), no stand.
+
+Features: ``socket_face_y``, ``pin_length``, ``hole_depth``,
+``pin_half_x``, ``pin_half_z``, ``pin_offset_x``, ``hole_half_x``,
+``hole_half_z``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import trimesh
+
+from ..geometry import Symmetry, make_pose
+from .base import Grasp, ObjectPair, Part, RestPose
+from .primitives import box, chamfered_rect, difference, hull, prism, sample_params, top_down_rotation, union
+
+DEFAULTS: dict[str, tuple[float, float]] = {
+    "socket_size": (0.070, 0.090),
+    "socket_thickness": (0.020, 0.030),
+    "pin_thickness": (0.0020, 0.0025),
+    "pin_width": (0.0060, 0.0070),
+    "pin_length": (0.014, 0.018),
+    "pin_spacing": (0.012, 0.020),
+    "hole_clearance": (0.0005, 0.0010),
+    "hole_extra_depth": (0.002, 0.004),
+    "pin_chamfer": (0.0004, 0.0007),
+    "body_width": (0.030, 0.040),
+    "body_height": (0.030, 0.036),
+    "body_length": (0.040, 0.055),
+    "body_chamfer": (0.002, 0.004),
+}
+
+TAPER_LENGTH = 0.0015  # [m]
+PIN_EMBED = 0.002  # pins start this deep inside the body (clean union) [m]
+BACK_MIN = 0.003  # socket material behind the holes [m]
+PAD_HALF_LENGTH = 0.01875  # 2F-85 pad, half its 37.5 mm along the approach axis [m]
+PAD_ABOVE_BOTTOM = 0.005  # [m]
+PLUG_MASS, SOCKET_MASS = 0.06, 0.2  # [kg]
+
+
+def _pin(x_c: float, hx: float, hz: float, y_root: float, y_tip: float, chamfer: float) -> trimesh.Trimesh:
+    """A flat pin from ``y_root`` down to ``y_tip`` (< y_root), its tip tapered."""
+    corners = lambda dx, dz, y: [[x_c + sx * dx, y, sz * dz] for sx in (-1, 1) for sz in (-1, 1)]  # noqa: E731
+    return hull(
+        np.array(corners(hx, hz, y_root) + corners(hx, hz, y_tip + TAPER_LENGTH) + corners(hx - chamfer, hz - chamfer, y_tip))
+    )
+
+
+def generate(shape_seed: int, ranges: Mapping[str, Sequence[float]] | None = None) -> ObjectPair:
+    """One socket + plug pair, deterministic in ``shape_seed``."""
+    p = sample_params("plug", DEFAULTS, ranges, shape_seed)
+    S, L = p["socket_size"], p["pin_length"]
+    px, pz = 0.5 * p["pin_width"], 0.5 * p["pin_thickness"]
+    o = 0.5 * p["pin_spacing"]
+    hx, hz = px + p["hole_clearance"], pz + p["hole_clearance"]
+    hd = L + p["hole_extra_depth"]
+    ts = max(p["socket_thickness"], hd + BACK_MIN)
+    s = 0.5 * S
+
+    # --- socket: plate minus two blind holes; exact boxes
+    plate = box([-s, 0.0, -s], [s, ts, s])
+    holes = [box([xc - hx, ts - hd, -hz], [xc + hx, ts + 0.01, hz]) for xc in (-o, o)]
+    socket_mesh = difference(plate, holes)
+    y0 = ts - hd
+    cols = [-s, -o - hx, -o + hx, o - hx, o + hx, s]
+    pieces = [box([-s, 0.0, -s], [s, y0, s])]
+    for i, (xa, xb) in enumerate(zip(cols[:-1], cols[1:], strict=False)):
+        if i % 2 == 0:  # full-height column between holes
+            pieces.append(box([xa, y0, -s], [xb, ts, s]))
+        else:  # above and below a hole
+            pieces += [box([xa, y0, -s], [xb, ts, -hz]), box([xa, y0, hz], [xb, ts, s])]
+
+    # --- plug
+    bw, bh, bl = p["body_width"], p["body_height"], p["body_length"]
+    body = prism(chamfered_rect(0.5 * bh, 0.5 * bw, p["body_chamfer"]), ts, ts + bl, axis="y")  # axis y takes (z, x)
+    pins = [_pin(xc, px, pz, ts + PIN_EMBED, ts - L, p["pin_chamfer"]) for xc in (-o, o)]
+    plug_mesh = union([body, *pins])
+
+    z_tcp = -0.5 * bh + PAD_ABOVE_BOTTOM + PAD_HALF_LENGTH
+    grasp = Grasp(make_pose(top_down_rotation(np.pi / 2), [0.0, ts + 0.5 * bl, z_tcp]), bw)
+    y_c = ts + 0.5 * (bl - L)
+    rest = RestPose(make_pose(translation=[0.0, -y_c, 0.5 * bh]))
+    sym = Symmetry.from_annotation({"rotation": {"y": 2}})
+    return ObjectPair(
+        task="plug",
+        shape_seed=shape_seed,
+        a=Part("plug", plug_mesh, PLUG_MASS, 0.8, (0.12, 0.12, 0.13, 1.0), (body, *pins)),
+        b=Part("socket", socket_mesh, SOCKET_MASS, 0.8, (0.95, 0.95, 0.90, 1.0), tuple(pieces)),
+        symmetry_a=sym,
+        symmetry_b=sym,
+        grasps=(grasp,),
+        rest_poses=(rest,),
+        insertion_axis=np.array([0.0, -1.0, 0.0]),
+        features={
+            "socket_face_y": ts,
+            "pin_length": L,
+            "hole_depth": hd,
+            "pin_half_x": px,
+            "pin_half_z": pz,
+            "pin_offset_x": o,
+            "hole_half_x": hx,
+            "hole_half_z": hz,
+        },
+        params={**p, "socket_thickness": ts},
+    )

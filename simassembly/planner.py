@@ -1,0 +1,261 @@
+"""Grasp choice and the grasp-and-place trajectory, solved with mink IK.
+
+From the policy's poses (DESIGN.md §3): a grasp frame ``g`` given in A's
+canonical frame is at ``T_world_a_est @ g`` now and must end at
+``T_world_b_est @ g``. Candidates are A's grasps, their symmetric equivalents
+(A's symmetry group) and the parallel jaw's 180-degree turn; a candidate is
+kept when every waypoint solves (top-down approach at the pick, within joint
+limits, gripper clear of table and wall) and the cheapest in joint motion wins.
+
+Waypoints: pre-grasp -> grasp -> close -> lift -> transit -> pre-insert (offset
+against B's insertion axis) -> slow insert -> release -> retreat. Straight-line
+segments (approach, lift, insert, retreat) are solved every ``cartesian_step``
+and seeded from the previous solution, so the wrist never flips mid-segment.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import mink
+import mujoco
+import numpy as np
+
+from . import robot
+from .errors import PlanningError
+from .geometry import make_pose, rot_z
+from .pairs.base import ObjectPair
+from .tasks import TaskSpec
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Distances [m], speeds [m/s] or fractions, tolerances [m]/[rad]."""
+
+    pre_grasp_distance: float = 0.08
+    lift_height: float = 0.15
+    pre_insert_distance: float = 0.07
+    retreat_distance: float = 0.10
+    approach_speed: float = 0.10
+    insert_speed: float = 0.03
+    transit_speed_fraction: float = 0.5  # of the UR5e's max joint speed
+    cartesian_step: float = 0.01
+    grasp_open_margin: float = 0.025  # pads open to grasp width + this before closing
+    close_time: float = 0.8  # [s]
+    release_time: float = 0.6  # [s]
+    min_down_cos: float = 0.5  # pick approach within 60 deg of straight down
+    symmetry_samples: int = 8  # samples about a continuous symmetry axis
+    ik_pos_tol: float = 5e-4
+    ik_rot_tol: float = 5e-3
+    ik_max_iters: int = 400
+    collision_margin: float = 0.002  # gripper to table/wall [m]
+
+
+@dataclass
+class Segment:
+    """Joint waypoints (K,6) traversed in ``duration`` [s] with min-jerk timing; gripper ctrl held or ramped."""
+
+    name: str
+    q: np.ndarray
+    duration: float
+    gripper_start: float
+    gripper_end: float
+
+
+@dataclass
+class Plan:
+    segments: list[Segment]
+    T_a_tcp: np.ndarray  # the chosen grasp in A's canonical frame
+    T_world_tcp_grasp: np.ndarray
+    T_world_tcp_place: np.ndarray
+    grasp_width: float
+    candidates_tried: int
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def duration(self) -> float:
+        return float(sum(s.duration for s in self.segments))
+
+
+# ----------------------------------------------------------------------------- IK model
+@lru_cache(maxsize=4)
+def _ik_model(mount: str, wall_x: float) -> mujoco.MjModel:
+    """Robot + table (+ wall) only: the objects are not obstacles for IK."""
+    from .scene import add_arena
+    from .tasks import InitialPoseSpec, TaskSpec
+
+    spec = robot.robot_spec()
+    fake = TaskSpec(name="ik", description="", generator="", mount=mount, shape_ranges={}, train_seeds=range(1),
+                    test_seeds=range(1, 2), initial_pose=InitialPoseSpec(wall_x=wall_x))
+    add_arena(spec, fake)
+    return spec.compile()
+
+
+class IKSolver:
+    """mink differential IK on the TCP site with joint limits and gripper-vs-table/wall avoidance."""
+
+    def __init__(self, task: TaskSpec, config: PlannerConfig):
+        self.cfg = config
+        self.model = _ik_model(task.mount, float(task.initial_pose.wall_x))
+        self.ids = robot.RobotIds.from_model(self.model)
+        self.configuration = mink.Configuration(self.model)
+        self.frame_task = mink.FrameTask(frame_name=robot.TCP_SITE, frame_type="site", position_cost=1.0,
+                                         orientation_cost=0.5, lm_damping=1e-3)
+        cost = np.full(self.model.nv, 10.0)  # gripper joints stay put
+        cost[self.ids.arm_dof_adr] = 1e-3
+        self.posture_task = mink.PostureTask(model=self.model, cost=cost)
+        obstacles = [n for n in ("table", "wall") if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, n) >= 0]
+        colliders = [g for g in robot.gripper_geom_names(self.model)
+                     if self.model.geom_contype[self.model.geom(g).id] or self.model.geom_conaffinity[self.model.geom(g).id]]
+        self.pairs = [(self.model.geom(c).id, self.model.geom(o).id) for c in colliders for o in obstacles]
+        self.limits = [
+            mink.ConfigurationLimit(model=self.model),
+            mink.CollisionAvoidanceLimit(model=self.model, geom_pairs=[(colliders, obstacles)],
+                                         minimum_distance_from_collisions=config.collision_margin,
+                                         collision_detection_distance=0.25),
+        ]
+        self.arm_joint_ids = np.array([self.model.joint(n).id for n in robot.ARM_JOINTS])
+        self.q_template = self.model.qpos0.copy()
+        self.n_solves = 0
+        self.n_iters = 0
+
+    def full_q(self, q_arm: np.ndarray) -> np.ndarray:
+        q = self.q_template.copy()
+        q[self.ids.arm_qpos_adr] = q_arm
+        return q
+
+    def solve(self, T_world_tcp: np.ndarray, q_seed: np.ndarray) -> np.ndarray | None:
+        """Arm joints [rad] putting the TCP at ``T_world_tcp``, or None when it does not converge."""
+        self.n_solves += 1
+        q = self.full_q(q_seed)
+        self.configuration.update(q)
+        self.posture_task.set_target(q)
+        self.frame_task.set_target(mink.SE3.from_matrix(T_world_tcp))
+        dt = 0.05
+        for _ in range(self.cfg.ik_max_iters):
+            self.n_iters += 1
+            err = self.frame_task.compute_error(self.configuration)
+            if np.linalg.norm(err[:3]) < self.cfg.ik_pos_tol and np.linalg.norm(err[3:]) < self.cfg.ik_rot_tol:
+                q_arm = self.configuration.q[self.ids.arm_qpos_adr].copy()
+                lo = self.model.jnt_range[self.arm_joint_ids, 0]
+                hi = self.model.jnt_range[self.arm_joint_ids, 1]
+                if np.any(q_arm < lo - 1e-6) or np.any(q_arm > hi + 1e-6):
+                    return None
+                # the velocity limit is linearised: confirm the gripper really clears table and wall
+                return q_arm if self.clearance() >= 0.5 * self.cfg.collision_margin else None
+            vel = mink.solve_ik(configuration=self.configuration, tasks=[self.frame_task, self.posture_task], dt=dt,
+                                solver="daqp", damping=1e-3, limits=self.limits)
+            self.configuration.integrate_inplace(vel, dt)
+        return None
+
+    def clearance(self) -> float:
+        """Smallest gripper-to-table/wall distance [m] at the current IK configuration."""
+        d = self.configuration.data
+        return min((mujoco.mj_geomDistance(self.model, d, g1, g2, 0.1, None) for g1, g2 in self.pairs), default=1.0)
+
+    def solve_line(self, T_start: np.ndarray, T_end: np.ndarray, q_start: np.ndarray) -> np.ndarray | None:
+        """Joint waypoints along the straight TCP line (positions linear, rotations slerp)."""
+        dist = float(np.linalg.norm(T_end[:3, 3] - T_start[:3, 3]))
+        n = max(2, int(math.ceil(dist / self.cfg.cartesian_step)) + 1)
+        a, b = mink.SE3.from_matrix(T_start), mink.SE3.from_matrix(T_end)
+        qs = [q_start]
+        for s in np.linspace(0.0, 1.0, n)[1:]:
+            q = self.solve(a.interpolate(b, float(s)).as_matrix(), qs[-1])
+            if q is None or np.max(np.abs(q - qs[-1])) > 0.5:  # a jump means a branch switch
+                return None
+            qs.append(q)
+        return np.array(qs)
+
+
+# ----------------------------------------------------------------------------- planning
+def grasp_candidates(pair: ObjectPair, n_samples: int) -> list[tuple[np.ndarray, float]]:
+    """Every grasp times A's symmetry elements times the jaw's 180-degree turn: (T_a_tcp, width)."""
+    out = []
+    flip = make_pose(rot_z(math.pi))
+    for grasp in pair.grasps:
+        for S in pair.symmetry_a.elements(n_samples):
+            base = make_pose(S) @ grasp.T_a_tcp
+            out.append((base, grasp.width))
+            out.append((base @ flip, grasp.width))
+    return out
+
+
+def _offset(T: np.ndarray, delta_world: np.ndarray) -> np.ndarray:
+    out = T.copy()
+    out[:3, 3] = T[:3, 3] + delta_world
+    return out
+
+
+def _joint_duration(q0: np.ndarray, q1: np.ndarray, cfg: PlannerConfig) -> float:
+    # min-jerk peaks at 1.875x the mean speed: keep the peak under the fraction of max speed
+    frac = np.max(np.abs(q1 - q0) / (cfg.transit_speed_fraction * robot.MAX_JOINT_SPEED))
+    return max(0.6, 1.875 * float(frac))
+
+
+def _line_duration(dist: float, speed: float) -> float:
+    return max(0.4, 1.875 * dist / speed)
+
+
+def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T_world_b_est: np.ndarray,
+                  q_start: np.ndarray, config: PlannerConfig | None = None) -> Plan:
+    """The full pick-and-insert trajectory for estimated poses; raises PlanningError('unreachable') if none."""
+    cfg = config or PlannerConfig()
+    ik = IKSolver(task, cfg)
+    down = np.array([0.0, 0.0, -1.0])
+    ins_world = T_world_b_est[:3, :3] @ np.asarray(pair.insertion_axis, float)
+    cands = []
+    for T_a_tcp, width in grasp_candidates(pair, cfg.symmetry_samples):
+        T_grasp = T_world_a_est @ T_a_tcp
+        if T_grasp[:3, 2] @ down < cfg.min_down_cos:
+            continue
+        T_place = T_world_b_est @ T_a_tcp
+        # prefer small wrist turns between pick and place, then a vertical pick
+        turn = float(np.arccos(np.clip(T_grasp[:3, 0] @ T_place[:3, 0], -1, 1)))
+        cands.append((turn - 0.5 * float(T_grasp[:3, 2] @ down), T_a_tcp, width, T_grasp, T_place))
+    if not cands:
+        raise PlanningError("unreachable", "no grasp approaches A from above at its estimated pose")
+    cands.sort(key=lambda c: c[0])
+
+    tried = 0
+    for _, T_a_tcp, width, T_grasp, T_place in cands[:12]:
+        tried += 1
+        T_pre = _offset(T_grasp, -cfg.pre_grasp_distance * T_grasp[:3, 2])
+        T_lift = _offset(T_grasp, np.array([0.0, 0.0, cfg.lift_height]))
+        T_pre_ins = _offset(T_place, -cfg.pre_insert_distance * ins_world)
+        T_retreat = _offset(T_place, -cfg.retreat_distance * T_place[:3, 2])
+        q_pre = ik.solve(T_pre, q_start)
+        if q_pre is None:
+            continue
+        approach = ik.solve_line(T_pre, T_grasp, q_pre)
+        if approach is None:
+            continue
+        lift = ik.solve_line(T_grasp, T_lift, approach[-1])
+        if lift is None:
+            continue
+        q_pre_ins = ik.solve(T_pre_ins, lift[-1])
+        if q_pre_ins is None:
+            continue
+        insert = ik.solve_line(T_pre_ins, T_place, q_pre_ins)
+        if insert is None:
+            continue
+        retreat = ik.solve_line(T_place, T_retreat, insert[-1])
+        if retreat is None:
+            continue
+        g_open = robot.ctrl_for_opening(min(width + cfg.grasp_open_margin, 0.085))
+        g_closed, g_release = robot.GRIPPER_CLOSED, robot.GRIPPER_OPEN
+        hold = lambda q: np.array([q, q])  # noqa: E731 - a two-point segment that stays put
+        segs = [
+            Segment("to_pre_grasp", np.array([q_start, q_pre]), _joint_duration(q_start, q_pre, cfg), g_release, g_open),
+            Segment("approach", approach, _line_duration(cfg.pre_grasp_distance, cfg.approach_speed), g_open, g_open),
+            Segment("close", hold(approach[-1]), cfg.close_time, g_closed, g_closed),
+            Segment("lift", lift, _line_duration(cfg.lift_height, cfg.approach_speed), g_closed, g_closed),
+            Segment("transit", np.array([lift[-1], q_pre_ins]), _joint_duration(lift[-1], q_pre_ins, cfg), g_closed, g_closed),
+            Segment("insert", insert, _line_duration(cfg.pre_insert_distance, cfg.insert_speed), g_closed, g_closed),
+            Segment("release", hold(insert[-1]), cfg.release_time, g_release, g_release),
+            Segment("retreat", retreat, _line_duration(cfg.retreat_distance, cfg.approach_speed), g_release, g_release),
+        ]
+        return Plan(segments=segs, T_a_tcp=T_a_tcp, T_world_tcp_grasp=T_grasp, T_world_tcp_place=T_place,
+                    grasp_width=width, candidates_tried=tried)
+    raise PlanningError("unreachable", f"none of {tried} grasp candidates has a feasible IK path")

@@ -1,0 +1,131 @@
+"""One trial: scene -> scan -> predict -> plan -> execute -> settle -> check.
+
+Seeding: trial ``seed`` picks the test shape ``test_seeds[seed % n_test]`` and
+draws the initial pose from ``np.random.default_rng([seed, 0x5CE4E])``; the
+noisy oracle is reseeded from the same ``seed``. Same seed -> same trial.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .checks import CheckConfig, check_trial
+from .errors import PlanningError
+from .executor import Executor, ExecutorConfig
+from .geometry import relative_pose_error
+from .pairs import generate_pair
+from .planner import PlannerConfig, plan_assembly
+from .policies.base import GroundTruth, Policy
+from .scene import Scene, build_scene
+from .tasks import TaskSpec
+
+SPLITS = ("test", "train")
+
+
+@dataclass
+class TrialResult:
+    """Outcome of one trial; errors in [mm] and [deg], times in [s]."""
+
+    task: str
+    policy: str
+    seed: int
+    shape_seed: int
+    success: bool
+    failure: str | None
+    detail: str
+    t_err_mm: float  # final A-relative-to-B error vs assembled
+    r_err_deg: float
+    pred_err_a_mm: float = float("nan")  # the policy's pose errors (symmetry-aware)
+    pred_err_a_deg: float = float("nan")
+    pred_err_b_mm: float = float("nan")
+    pred_err_b_deg: float = float("nan")
+    sim_time: float = 0.0
+    timings: dict[str, float] = field(default_factory=dict)
+    final_pose_a: list[list[float]] | None = None
+    final_pose_b: list[list[float]] | None = None
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+def trial_shape_seed(task: TaskSpec, seed: int, split: str = "test") -> int:
+    seeds = task.test_seeds if split == "test" else task.train_seeds
+    return seeds[seed % len(seeds)]
+
+
+def trial_rng(seed: int) -> np.random.Generator:
+    return np.random.default_rng([seed, 0x5CE4E])
+
+
+def _pose_error(T_est: np.ndarray, T_true: np.ndarray, symmetry) -> tuple[float, float]:
+    """Error of an estimated object pose [mm, deg]: relative transform modulo the object's symmetry."""
+    t, r = relative_pose_error(T_est, T_true, symmetry)
+    return t * 1000.0, math.degrees(r)
+
+
+def run_trial(task: TaskSpec, policy: Policy, seed: int, split: str = "test",
+              planner_config: PlannerConfig | None = None, executor_config: ExecutorConfig | None = None,
+              check_config: CheckConfig | None = None,
+              on_tick: Callable[[Scene], None] | None = None) -> TrialResult:
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    shape_seed = trial_shape_seed(task, seed, split)
+    pair = generate_pair(task.name, task.generator, shape_seed, task.shape_ranges)
+    scene = build_scene(task, pair, trial_rng(seed))
+    timings["build"] = time.perf_counter() - t0
+
+    def result(success: bool, failure: str | None, detail: str, **kw) -> TrialResult:
+        t_mm, r_deg = _pose_error(scene.pose_a(), scene.pose_b(), pair.symmetry_a)
+        return TrialResult(task=task.name, policy=policy.name, seed=seed, shape_seed=shape_seed, success=success,
+                           failure=failure, detail=detail, t_err_mm=t_mm, r_err_deg=r_deg, timings=timings,
+                           final_pose_a=scene.pose_a().tolist(), final_pose_b=scene.pose_b().tolist(), **kw)
+
+    # scan + predict: only the oracles are handed the truth; the others get clouds alone
+    t1 = time.perf_counter()
+    T_a_true, T_b_true = scene.pose_a(), scene.pose_b()
+    if policy.uses_ground_truth:
+        if hasattr(policy, "reseed"):
+            policy.reseed(seed)
+        policy.observe_ground_truth(GroundTruth(T_a_true, T_b_true,
+                                                T_a_true[:3, :3] @ scene.center_a_local + T_a_true[:3, 3],
+                                                T_b_true[:3, :3] @ scene.center_b_local + T_b_true[:3, 3]))
+        cloud_a = cloud_b = np.zeros((0, 3))
+    else:
+        from .perception import scan_clouds
+
+        cloud_a, cloud_b = scan_clouds(scene)
+    pred = policy.predict(cloud_a, cloud_b)
+    ea = _pose_error(pred.T_world_a, T_a_true, pair.symmetry_a)
+    eb = _pose_error(pred.T_world_b, T_b_true, pair.symmetry_b)
+    pred_errs = dict(pred_err_a_mm=ea[0], pred_err_a_deg=ea[1], pred_err_b_mm=eb[0], pred_err_b_deg=eb[1])
+    timings["predict"] = time.perf_counter() - t1
+
+    t2 = time.perf_counter()
+    q_start = scene.data.qpos[scene.robot_ids.arm_qpos_adr].copy()
+    try:
+        plan = plan_assembly(task, pair, pred.T_world_a, pred.T_world_b, q_start, planner_config)
+    except PlanningError as exc:
+        timings["plan"] = time.perf_counter() - t2
+        return result(False, exc.reason, str(exc), **pred_errs)
+    timings["plan"] = time.perf_counter() - t2
+
+    t3 = time.perf_counter()
+    ex = Executor(scene, executor_config, on_tick=on_tick)
+    run = ex.execute(plan)
+    if run.failure is None:
+        bad = ex.hold(task.success.settle_time)
+        if bad:
+            run.failure, run.detail = "unstable", f"{bad} while settling"
+    timings["simulate"] = time.perf_counter() - t3
+    if run.failure is not None:
+        return result(False, run.failure, run.detail, sim_time=ex.sim_time, **pred_errs)
+
+    t4 = time.perf_counter()
+    chk = check_trial(scene, plan.grasp_width, check_config)
+    timings["check"] = time.perf_counter() - t4
+    return result(chk.success, chk.failure, chk.detail, sim_time=ex.sim_time, **pred_errs)
