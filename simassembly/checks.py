@@ -101,7 +101,7 @@ def check_assembly(T_world_a: np.ndarray, T_world_b: np.ndarray, pair: ObjectPai
                    success: SuccessSpec, cfg: CheckConfig | None = None) -> CheckResult:
     """Pose tolerance + task predicate, from poses alone (release/settle are checked by :func:`check_trial`)."""
     cfg = cfg or CheckConfig()
-    t_err, r_err = relative_pose_error(T_world_a, T_world_b, pair.symmetry_a)
+    t_err, r_err = relative_pose_error(T_world_a, T_world_b, pair.symmetry_a, pair.a.mesh.bounds.mean(0))
     T_b_a = invert_pose(T_world_b) @ T_world_a
     pred = task_predicate(generator, T_b_a, pair, cfg)
     if pred is not None:
@@ -122,7 +122,7 @@ def check_trial(scene, grasp_width: float, cfg: CheckConfig | None = None) -> Ch
     cfg = cfg or CheckConfig()
     m, d = scene.model, scene.data
     T_a, T_b = scene.pose_a(), scene.pose_b()
-    t_err, r_err = relative_pose_error(T_a, T_b, scene.pair.symmetry_a)
+    t_err, r_err = relative_pose_error(T_a, T_b, scene.pair.symmetry_a, scene.center_a_local)
     gap = scene.robot_ids.pad_gap(m, d)
     if gap < grasp_width + 0.002:
         return CheckResult(False, "not_released", f"pads {gap * 1000:.0f} mm apart", t_err, r_err)

@@ -149,11 +149,11 @@ class Executor:
                 if rise < self.cfg.lift_fraction * tcp_rise:
                     return self._finish(res, "missed_grasp", f"A rose {rise * 1000:.0f} mm of the TCP's {tcp_rise * 1000:.0f} mm", t0)
                 T_tcp_a_held = invert_pose(self._tcp_pose()) @ s.pose_a()
-            elif seg.name in ("transit", "insert") and T_tcp_a_held is not None:
+            elif seg.name in ("transit", "descend", "insert") and T_tcp_a_held is not None:
                 T_now = invert_pose(self._tcp_pose()) @ s.pose_a()
                 drift = float(np.linalg.norm(T_now[:3, 3] - T_tcp_a_held[:3, 3]))
                 # during insertion contact may push A in the hand; only a gross loss is a drop
-                tol = self.cfg.drop_tolerance if seg.name == "transit" else 3 * self.cfg.drop_tolerance
+                tol = self.cfg.drop_tolerance if seg.name != "insert" else 3 * self.cfg.drop_tolerance
                 if drift > tol:
                     return self._finish(res, "dropped", f"A drifted {drift * 1000:.0f} mm in the hand during {seg.name}", t0)
             res.phases_done.append(seg.name)

@@ -237,12 +237,18 @@ def _close_group(generators: list[np.ndarray], max_size: int = 64) -> tuple[np.n
     return tuple(elems)
 
 
-def relative_pose_error(T_world_a: np.ndarray, T_world_b: np.ndarray, symmetry_a: Symmetry) -> tuple[float, float]:
+def relative_pose_error(T_world_a: np.ndarray, T_world_b: np.ndarray, symmetry_a: Symmetry,
+                        point_a: np.ndarray | None = None) -> tuple[float, float]:
     """Translation [m] and rotation [rad] error of A's pose relative to B against assembled (identity).
 
     Both poses place the objects' canonical frames; in the canonical
     assembled state ``T_b_a = inv(T_world_b) @ T_world_a`` is the identity.
-    Rotation error is taken modulo A's symmetry.
+    The translation error is the displacement of ``point_a`` (A's reference
+    point in its canonical frame, e.g. its centre; default the origin), so a
+    tilt is not counted again through a lever arm. Rotation error is taken
+    modulo A's symmetry; ``point_a`` should lie on A's symmetry axes.
     """
     T_b_a = invert_pose(T_world_b) @ T_world_a
-    return float(np.linalg.norm(T_b_a[:3, 3])), symmetry_a.rotation_error(T_b_a[:3, :3], np.eye(3))
+    p = np.zeros(3) if point_a is None else np.asarray(point_a, dtype=float)
+    shift = T_b_a[:3, :3] @ p + T_b_a[:3, 3] - p
+    return float(np.linalg.norm(shift)), symmetry_a.rotation_error(T_b_a[:3, :3], np.eye(3))

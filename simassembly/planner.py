@@ -25,7 +25,7 @@ import numpy as np
 
 from . import robot
 from .errors import PlanningError
-from .geometry import make_pose, rot_z
+from .geometry import make_pose, rot_z, rotation_angle
 from .pairs.base import ObjectPair
 from .tasks import TaskSpec
 
@@ -41,8 +41,12 @@ class PlannerConfig:
     approach_speed: float = 0.10
     insert_speed: float = 0.03
     transit_speed_fraction: float = 0.5  # of the UR5e's max joint speed
+    transit_speed: float = 0.25  # [m/s] TCP while carrying
+    turn_speed: float = 1.0  # [rad/s] TCP while carrying
+    carry_clearance: float = 0.03  # [m] A above B's top while carrying
     cartesian_step: float = 0.01
     grasp_open_margin: float = 0.025  # pads open to grasp width + this before closing
+    release_margin: float = 0.012  # pads open to grasp width + this to release
     close_time: float = 0.8  # [s]
     release_time: float = 0.6  # [s]
     min_down_cos: float = 0.5  # pick approach within 60 deg of straight down
@@ -188,23 +192,34 @@ def _offset(T: np.ndarray, delta_world: np.ndarray) -> np.ndarray:
     return out
 
 
-def _joint_duration(q0: np.ndarray, q1: np.ndarray, cfg: PlannerConfig) -> float:
-    # min-jerk peaks at 1.875x the mean speed: keep the peak under the fraction of max speed
-    frac = np.max(np.abs(q1 - q0) / (cfg.transit_speed_fraction * robot.MAX_JOINT_SPEED))
-    return max(0.6, 1.875 * float(frac))
+def _joint_duration(q: np.ndarray, cfg: PlannerConfig) -> float:
+    """Duration [s] of a joint path under the speed cap; min-jerk peaks at 1.875x the mean speed."""
+    travel = np.abs(np.diff(q, axis=0)).sum(axis=0)
+    frac = np.max(travel / (cfg.transit_speed_fraction * robot.MAX_JOINT_SPEED))
+    return max(0.5, 1.875 * float(frac))
 
 
-def _line_duration(dist: float, speed: float) -> float:
-    return max(0.4, 1.875 * dist / speed)
+def _line_duration(q: np.ndarray, dist: float, speed: float, cfg: PlannerConfig) -> float:
+    """Duration [s] of a Cartesian segment: its TCP speed cap, or the joint speed cap if slower."""
+    return max(0.4, 1.875 * dist / speed, _joint_duration(q, cfg))
 
 
 def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T_world_b_est: np.ndarray,
                   q_start: np.ndarray, config: PlannerConfig | None = None) -> Plan:
-    """The full pick-and-insert trajectory for estimated poses; raises PlanningError('unreachable') if none."""
+    """The full pick-and-insert trajectory for estimated poses; raises PlanningError('unreachable') if none.
+
+    After the grasp A is lifted straight up to a carry height at which A,
+    whatever its orientation, clears B (from B's estimated pose) by
+    ``carry_clearance``; it turns into its place orientation along a straight
+    line at that height, comes down above B, and inserts along B's axis.
+    """
     cfg = config or PlannerConfig()
     ik = IKSolver(task, cfg)
     down = np.array([0.0, 0.0, -1.0])
     ins_world = T_world_b_est[:3, :3] @ np.asarray(pair.insertion_axis, float)
+    verts_a = np.asarray(pair.a.mesh.vertices)
+    verts_b = np.asarray(pair.b.mesh.vertices) @ T_world_b_est[:3, :3].T + T_world_b_est[:3, 3]
+    obstacle_top = float(verts_b[:, 2].max()) if task.mount == "table" else 0.0
     cands = []
     for T_a_tcp, width in grasp_candidates(pair, cfg.symmetry_samples):
         T_grasp = T_world_a_est @ T_a_tcp
@@ -221,9 +236,13 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
     tried = 0
     for _, T_a_tcp, width, T_grasp, T_place in cands[:12]:
         tried += 1
+        reach = float(np.linalg.norm(verts_a - T_a_tcp[:3, 3], axis=1).max())  # A's farthest point from the TCP [m]
         T_pre = _offset(T_grasp, -cfg.pre_grasp_distance * T_grasp[:3, 2])
-        T_lift = _offset(T_grasp, np.array([0.0, 0.0, cfg.lift_height]))
         T_pre_ins = _offset(T_place, -cfg.pre_insert_distance * ins_world)
+        z_carry = max(T_grasp[2, 3] + cfg.lift_height, obstacle_top + cfg.carry_clearance + reach, T_pre_ins[2, 3])
+        T_lift = _offset(T_grasp, np.array([0.0, 0.0, z_carry - T_grasp[2, 3]]))
+        T_carry = T_pre_ins.copy()
+        T_carry[2, 3] = z_carry
         T_retreat = _offset(T_place, -cfg.retreat_distance * T_place[:3, 2])
         q_pre = ik.solve(T_pre, q_start)
         if q_pre is None:
@@ -234,27 +253,37 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
         lift = ik.solve_line(T_grasp, T_lift, approach[-1])
         if lift is None:
             continue
-        q_pre_ins = ik.solve(T_pre_ins, lift[-1])
-        if q_pre_ins is None:
+        transit = ik.solve_line(T_lift, T_carry, lift[-1])
+        if transit is None:
             continue
-        insert = ik.solve_line(T_pre_ins, T_place, q_pre_ins)
+        descend = ik.solve_line(T_carry, T_pre_ins, transit[-1])
+        if descend is None:
+            continue
+        insert = ik.solve_line(T_pre_ins, T_place, descend[-1])
         if insert is None:
             continue
         retreat = ik.solve_line(T_place, T_retreat, insert[-1])
         if retreat is None:
             continue
         g_open = robot.ctrl_for_opening(min(width + cfg.grasp_open_margin, 0.085))
-        g_closed, g_release = robot.GRIPPER_CLOSED, robot.GRIPPER_OPEN
+        # release only a little wider than A: the 2F-85's pads swing back along the approach axis as they
+        # open, and a wide opening drags a seated part out with them
+        g_closed, g_release = robot.GRIPPER_CLOSED, robot.ctrl_for_opening(min(width + cfg.release_margin, 0.085))
         hold = lambda q: np.array([q, q])  # noqa: E731 - a two-point segment that stays put
+        dist = lambda A, B: float(np.linalg.norm(A[:3, 3] - B[:3, 3]))  # noqa: E731
+        to_pre = np.array([q_start, q_pre])
+        turn = rotation_angle(T_lift[:3, :3].T @ T_carry[:3, :3])
         segs = [
-            Segment("to_pre_grasp", np.array([q_start, q_pre]), _joint_duration(q_start, q_pre, cfg), g_release, g_open),
-            Segment("approach", approach, _line_duration(cfg.pre_grasp_distance, cfg.approach_speed), g_open, g_open),
+            Segment("to_pre_grasp", to_pre, _joint_duration(to_pre, cfg), robot.GRIPPER_OPEN, g_open),
+            Segment("approach", approach, _line_duration(approach, cfg.pre_grasp_distance, cfg.approach_speed, cfg), g_open, g_open),
             Segment("close", hold(approach[-1]), cfg.close_time, g_closed, g_closed),
-            Segment("lift", lift, _line_duration(cfg.lift_height, cfg.approach_speed), g_closed, g_closed),
-            Segment("transit", np.array([lift[-1], q_pre_ins]), _joint_duration(lift[-1], q_pre_ins, cfg), g_closed, g_closed),
-            Segment("insert", insert, _line_duration(cfg.pre_insert_distance, cfg.insert_speed), g_closed, g_closed),
+            Segment("lift", lift, _line_duration(lift, dist(T_grasp, T_lift), cfg.approach_speed, cfg), g_closed, g_closed),
+            Segment("transit", transit, max(_line_duration(transit, dist(T_lift, T_carry), cfg.transit_speed, cfg),
+                                            1.875 * turn / cfg.turn_speed), g_closed, g_closed),
+            Segment("descend", descend, _line_duration(descend, dist(T_carry, T_pre_ins), cfg.approach_speed, cfg), g_closed, g_closed),
+            Segment("insert", insert, _line_duration(insert, cfg.pre_insert_distance, cfg.insert_speed, cfg), g_closed, g_closed),
             Segment("release", hold(insert[-1]), cfg.release_time, g_release, g_release),
-            Segment("retreat", retreat, _line_duration(cfg.retreat_distance, cfg.approach_speed), g_release, g_release),
+            Segment("retreat", retreat, _line_duration(retreat, cfg.retreat_distance, cfg.approach_speed, cfg), g_release, g_release),
         ]
         return Plan(segments=segs, T_a_tcp=T_a_tcp, T_world_tcp_grasp=T_grasp, T_world_tcp_place=T_place,
                     grasp_width=width, candidates_tried=tried)

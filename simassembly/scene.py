@@ -197,6 +197,8 @@ def build_scene(task: TaskSpec, pair: ObjectPair, rng: np.random.Generator, sett
     for key in list(spec.keys):  # the robot's keyframe does not cover the objects' joints
         spec.delete(key)
     add_arena(spec, task)
+    if task.physics.noslip_iterations:
+        spec.option.noslip_iterations = task.physics.noslip_iterations
     wb = spec.worldbody
     body_b = wb.add_body(name="obj_b")
     _set_body_pose(body_b, initial.T_world_b)

@@ -66,6 +66,13 @@ class SuccessSpec:
 
 
 @dataclass(frozen=True)
+class PhysicsSpec:
+    """Per-task solver settings on top of the robot model's options."""
+
+    noslip_iterations: int = 0  # > 0 stops held/inserted parts from creeping (costs step time)
+
+
+@dataclass(frozen=True)
 class TaskSpec:
     name: str
     description: str
@@ -76,6 +83,7 @@ class TaskSpec:
     test_seeds: range
     initial_pose: InitialPoseSpec = field(default_factory=InitialPoseSpec)
     success: SuccessSpec = field(default_factory=SuccessSpec)
+    physics: PhysicsSpec = field(default_factory=PhysicsSpec)
     path: Path | None = None
 
 
@@ -103,7 +111,7 @@ def load_task_file(path: Path) -> TaskSpec:
         raw = tomllib.loads(Path(path).read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError(f"{where}: cannot read task file: {exc}") from exc
-    allowed = {"name", "description", "generator", "mount", "shape", "split", "initial_pose", "success"}
+    allowed = {"name", "description", "generator", "mount", "shape", "split", "initial_pose", "success", "physics"}
     extra = set(raw) - allowed
     if extra:
         raise ConfigError(f"{where}: unknown key {sorted(extra)[0]!r}; valid keys: {', '.join(sorted(allowed))}")
@@ -149,6 +157,12 @@ def load_task_file(path: Path) -> TaskSpec:
         max_rotation=math.radians(float(succ.get("max_rotation_deg", 10.0))),
         settle_time=float(succ.get("settle_s", 1.0)),
     )
+    phys = dict(raw.get("physics", {}))
+    if set(phys) - {"noslip_iterations"}:
+        raise ConfigError(f"{where}: physics.{sorted(set(phys) - {'noslip_iterations'})[0]} is not a valid key; valid: noslip_iterations")
+    noslip = phys.get("noslip_iterations", 0)
+    if not isinstance(noslip, int) or not 0 <= noslip <= 100:
+        raise ConfigError(f"{where}: physics.noslip_iterations = {noslip!r}: expected an integer in 0..100")
     return TaskSpec(
         name=str(raw["name"]),
         description=str(raw.get("description", "")),
@@ -159,6 +173,7 @@ def load_task_file(path: Path) -> TaskSpec:
         test_seeds=test,
         initial_pose=InitialPoseSpec(**pose_kwargs),  # type: ignore[arg-type]
         success=success,
+        physics=PhysicsSpec(noslip_iterations=noslip),
         path=Path(path),
     )
 

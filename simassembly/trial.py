@@ -62,9 +62,9 @@ def trial_rng(seed: int) -> np.random.Generator:
     return np.random.default_rng([seed, 0x5CE4E])
 
 
-def _pose_error(T_est: np.ndarray, T_true: np.ndarray, symmetry) -> tuple[float, float]:
-    """Error of an estimated object pose [mm, deg]: relative transform modulo the object's symmetry."""
-    t, r = relative_pose_error(T_est, T_true, symmetry)
+def _pose_error(T_est: np.ndarray, T_true: np.ndarray, symmetry, center: np.ndarray) -> tuple[float, float]:
+    """Error of an estimated object pose [mm, deg]: its centre's displacement, its rotation modulo symmetry."""
+    t, r = relative_pose_error(T_est, T_true, symmetry, center)
     return t * 1000.0, math.degrees(r)
 
 
@@ -80,7 +80,7 @@ def run_trial(task: TaskSpec, policy: Policy, seed: int, split: str = "test",
     timings["build"] = time.perf_counter() - t0
 
     def result(success: bool, failure: str | None, detail: str, **kw) -> TrialResult:
-        t_mm, r_deg = _pose_error(scene.pose_a(), scene.pose_b(), pair.symmetry_a)
+        t_mm, r_deg = _pose_error(scene.pose_a(), scene.pose_b(), pair.symmetry_a, scene.center_a_local)
         return TrialResult(task=task.name, policy=policy.name, seed=seed, shape_seed=shape_seed, success=success,
                            failure=failure, detail=detail, t_err_mm=t_mm, r_err_deg=r_deg, timings=timings,
                            final_pose_a=scene.pose_a().tolist(), final_pose_b=scene.pose_b().tolist(), **kw)
@@ -100,8 +100,8 @@ def run_trial(task: TaskSpec, policy: Policy, seed: int, split: str = "test",
 
         cloud_a, cloud_b = scan_clouds(scene)
     pred = policy.predict(cloud_a, cloud_b)
-    ea = _pose_error(pred.T_world_a, T_a_true, pair.symmetry_a)
-    eb = _pose_error(pred.T_world_b, T_b_true, pair.symmetry_b)
+    ea = _pose_error(pred.T_world_a, T_a_true, pair.symmetry_a, scene.center_a_local)
+    eb = _pose_error(pred.T_world_b, T_b_true, pair.symmetry_b, scene.center_b_local)
     pred_errs = dict(pred_err_a_mm=ea[0], pred_err_a_deg=ea[1], pred_err_b_mm=eb[0], pred_err_b_deg=eb[1])
     timings["predict"] = time.perf_counter() - t1
 
