@@ -19,8 +19,8 @@ A trial succeeds when all of these hold (mature suites' pattern, DESIGN.md §6):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Callable, Mapping
 
 import numpy as np
 

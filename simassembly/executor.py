@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import mujoco
 import numpy as np
@@ -23,6 +23,10 @@ import numpy as np
 from .geometry import invert_pose
 from .planner import Plan, Segment
 from .scene import Scene
+
+_UNSTABLE_WARNINGS = tuple(int(w) for w in (
+    mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL))
 
 
 @dataclass(frozen=True)
@@ -78,10 +82,10 @@ class Executor:
     # ------------------------------------------------------------------ stepping
     def _unstable(self) -> str | None:
         d = self.scene.data
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        # a sum is NaN/Inf iff some entry is, and is much cheaper than isfinite().all() per tick
+        if not math.isfinite(float(d.qpos.sum()) + float(d.qvel.sum())):
             return "NaN or Inf in the state"
-        for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                  mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL):
+        for w in _UNSTABLE_WARNINGS:
             if d.warning[w].number > 0:
                 return f"MuJoCo warning {mujoco.mjtWarning(w).name}"
         return None

@@ -14,8 +14,8 @@ Conventions (stated once, used everywhere):
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Iterable, Mapping
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -135,7 +135,7 @@ class Symmetry:
     discrete: tuple[np.ndarray, ...] = field(default_factory=lambda: (np.eye(3),))
 
     @staticmethod
-    def from_annotation(annotation: Mapping[str, object]) -> "Symmetry":
+    def from_annotation(annotation: Mapping[str, object]) -> Symmetry:
         """``{"mirror": ["x", "y"], "rotation": {"z": 0}}``; order 0 = continuous.
 
         ``mirror``: axes whose perpendicular plane mirrors the shape (mirror

@@ -16,13 +16,14 @@ import os
 import sys
 import tempfile
 import time
+import traceback
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from .errors import SimAssemblyError
 from .policies import POLICY_NAMES, make_policy
 from .tasks import get_task, task_names
-from .trial import SPLITS, TrialResult, run_trial
+from .trial import SPLITS, TrialResult, failed_result, run_trial
 
 
 @dataclass(frozen=True)
@@ -114,7 +115,13 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     bar = tqdm(range(cfg.trials), desc=f"{cfg.task}/{cfg.policy}", unit="trial", file=sys.stderr)
     for i in bar:
-        r = run_trial(task, policy, cfg.seed + i, split=cfg.split)
+        try:
+            r = run_trial(task, policy, cfg.seed + i, split=cfg.split)
+        except KeyboardInterrupt:
+            raise
+        except Exception as exc:  # a bug in one trial must not lose the others: record it and go on
+            traceback.print_exc(file=sys.stderr)
+            r = failed_result(task, policy, cfg.seed + i, cfg.split, "internal_error", f"{type(exc).__name__}: {exc}")
         results.append(r)
         k = sum(x.success for x in results)
         bar.set_postfix_str(f"{k}/{len(results)} ok")

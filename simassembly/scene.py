@@ -25,7 +25,7 @@ import trimesh
 
 from . import robot
 from .errors import ConfigError, SimAssemblyError
-from .geometry import invert_pose, make_pose, matrix_to_quat_wxyz, quat_wxyz_to_matrix, rot_x, rot_z
+from .geometry import make_pose, matrix_to_quat_wxyz, rot_x, rot_z
 from .pairs import generate_pair
 from .pairs.base import ObjectPair, Part
 from .pairs.collision import collision_parts
@@ -132,7 +132,7 @@ def _add_mesh(spec: mujoco.MjSpec, name: str, mesh: trimesh.Trimesh) -> str:
 
 def _add_part_geoms(spec: mujoco.MjSpec, body: mujoco.MjsBody, part: Part, prefix: str, dynamic: bool) -> None:
     """Visual mesh (group 1, no collision) + convex collision pieces (group 3) carrying the mass."""
-    mat = spec.add_material(name=f"{prefix}_mat", rgba=list(part.rgba))
+    spec.add_material(name=f"{prefix}_mat", rgba=list(part.rgba))
     _add_mesh(spec, f"{prefix}_visual", part.mesh)
     body.add_geom(name=f"{prefix}_visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"{prefix}_visual",
                   contype=0, conaffinity=0, group=1, density=0.0, material=f"{prefix}_mat")
@@ -169,9 +169,9 @@ def add_arena(spec: mujoco.MjSpec, task: TaskSpec) -> None:
     wb.add_light(name="fill", pos=[0.4, 0.6, 1.4], dir=[0, -0.4, -1], diffuse=[0.4, 0.4, 0.4], castshadow=False)
     # Fixed depth cameras around the workspace (x 0.35..0.65, y -0.3..0.3); they look at (0.5, 0, 0.08).
     target = np.array([0.5, 0.0, 0.08])
-    for name, pos in zip(CAMERAS, ([0.35, -0.75, 0.75], [0.35, 0.75, 0.75], [1.25, 0.0, 0.7])):
+    for name, pos in zip(CAMERAS, ([0.35, -0.75, 0.75], [0.35, 0.75, 0.75], [1.25, 0.0, 0.7]), strict=True):
         if task.mount == "wall" and name == "cam_front":
-            pos = [0.1, 0.0, 0.9]  # behind the robot: the wall blocks the front view
+            pos = [0.55, 0.0, 1.15]  # from above: the wall blocks the front view
         wb.add_camera(name=name, pos=pos, quat=matrix_to_quat_wxyz(_look_at(np.array(pos, float), target)).tolist(), fovy=55)
 
 
@@ -199,6 +199,9 @@ def build_scene(task: TaskSpec, pair: ObjectPair, rng: np.random.Generator, sett
     add_arena(spec, task)
     if task.physics.noslip_iterations:
         spec.option.noslip_iterations = task.physics.noslip_iterations
+    # Resting objects sleep until something touches them: the pair spends most of a trial at rest,
+    # and its many convex pieces dominate collision cost (cup: 21x -> 44x real time, same outcomes).
+    spec.option.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
     wb = spec.worldbody
     body_b = wb.add_body(name="obj_b")
     _set_body_pose(body_b, initial.T_world_b)

@@ -11,10 +11,10 @@ from __future__ import annotations
 import math
 import os
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
-from typing import Mapping
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -178,7 +178,7 @@ def load_task_file(path: Path) -> TaskSpec:
     )
 
 
-@lru_cache(maxsize=None)
+@cache
 def _registry(folder: str) -> dict[str, Path]:
     return {p.stem: p for p in sorted(Path(folder).glob("*.toml"))}
 

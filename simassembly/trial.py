@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -51,6 +51,13 @@ class TrialResult:
 
     def to_json(self) -> dict:
         return asdict(self)
+
+
+def failed_result(task: TaskSpec, policy: Policy, seed: int, split: str, failure: str, detail: str) -> TrialResult:
+    """A trial that ended before there was a scene to measure (e.g. an internal error)."""
+    nan = float("nan")
+    return TrialResult(task=task.name, policy=policy.name, seed=seed, shape_seed=trial_shape_seed(task, seed, split),
+                       success=False, failure=failure, detail=detail, t_err_mm=nan, r_err_deg=nan)
 
 
 def trial_shape_seed(task: TaskSpec, seed: int, split: str = "test") -> int:

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from simassembly import robot
-from simassembly.scene import build_scene, export_scene
 from simassembly.pairs import generate_pair
+from simassembly.scene import build_scene, export_scene
 from simassembly.tasks import get_task, task_names
 from simassembly.trial import trial_rng
 
