@@ -19,8 +19,9 @@ from .errors import PlanningError
 from .executor import Executor, ExecutorConfig
 from .geometry import relative_pose_error
 from .pairs import generate_pair
+from .pairs.base import ObjectPair
 from .planner import PlannerConfig, plan_assembly
-from .policies.base import GroundTruth, Policy
+from .policies.base import GroundTruth, Policy, PosePrediction
 from .scene import Scene, build_scene
 from .tasks import TaskSpec
 
@@ -75,42 +76,71 @@ def _pose_error(T_est: np.ndarray, T_true: np.ndarray, symmetry, center: np.ndar
     return t * 1000.0, math.degrees(r)
 
 
-def run_trial(task: TaskSpec, policy: Policy, seed: int, split: str = "test",
-              planner_config: PlannerConfig | None = None, executor_config: ExecutorConfig | None = None,
-              check_config: CheckConfig | None = None,
-              on_tick: Callable[[Scene], None] | None = None) -> TrialResult:
-    timings: dict[str, float] = {}
+@dataclass
+class TrialSetup:
+    """A built trial before any prediction: the scene at its seeded initial pose."""
+
+    task: TaskSpec
+    seed: int
+    shape_seed: int
+    pair: ObjectPair
+    scene: Scene
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def setup_trial(task: TaskSpec, seed: int, split: str = "test") -> TrialSetup:
     t0 = time.perf_counter()
     shape_seed = trial_shape_seed(task, seed, split)
     pair = generate_pair(task.name, task.generator, shape_seed, task.shape_ranges)
     scene = build_scene(task, pair, trial_rng(seed))
-    timings["build"] = time.perf_counter() - t0
+    return TrialSetup(task, seed, shape_seed, pair, scene, {"build": time.perf_counter() - t0})
 
-    def result(success: bool, failure: str | None, detail: str, **kw) -> TrialResult:
-        t_mm, r_deg = _pose_error(scene.pose_a(), scene.pose_b(), pair.symmetry_a, scene.center_a_local)
-        return TrialResult(task=task.name, policy=policy.name, seed=seed, shape_seed=shape_seed, success=success,
-                           failure=failure, detail=detail, t_err_mm=t_mm, r_err_deg=r_deg, timings=timings,
-                           final_pose_a=scene.pose_a().tolist(), final_pose_b=scene.pose_b().tolist(), **kw)
 
-    # scan + predict: only the oracles are handed the truth; the others get clouds alone
+def ground_truth(scene: Scene) -> GroundTruth:
+    Ta, Tb = scene.pose_a(), scene.pose_b()
+    return GroundTruth(Ta, Tb, Ta[:3, :3] @ scene.center_a_local + Ta[:3, 3], Tb[:3, :3] @ scene.center_b_local + Tb[:3, 3])
+
+
+def scan_rng(seed: int) -> np.random.Generator:
+    return np.random.default_rng([seed, 0x5CA4])
+
+
+def predict(setup: TrialSetup, policy: Policy) -> PosePrediction:
+    """Scan + predict: only the oracles are handed the truth; every other policy gets the camera clouds alone."""
     t1 = time.perf_counter()
-    T_a_true, T_b_true = scene.pose_a(), scene.pose_b()
     if policy.uses_ground_truth:
         if hasattr(policy, "reseed"):
-            policy.reseed(seed)
-        policy.observe_ground_truth(GroundTruth(T_a_true, T_b_true,
-                                                T_a_true[:3, :3] @ scene.center_a_local + T_a_true[:3, 3],
-                                                T_b_true[:3, :3] @ scene.center_b_local + T_b_true[:3, 3]))
+            policy.reseed(setup.seed)
+        policy.observe_ground_truth(ground_truth(setup.scene))
         cloud_a = cloud_b = np.zeros((0, 3))
     else:
         from .perception import scan_clouds
 
-        cloud_a, cloud_b = scan_clouds(scene)
+        cloud_a, cloud_b = scan_clouds(setup.scene, rng=scan_rng(setup.seed))
+    t2 = time.perf_counter()
+    setup.timings["scan"] = t2 - t1
     pred = policy.predict(cloud_a, cloud_b)
-    ea = _pose_error(pred.T_world_a, T_a_true, pair.symmetry_a, scene.center_a_local)
-    eb = _pose_error(pred.T_world_b, T_b_true, pair.symmetry_b, scene.center_b_local)
+    setup.timings["predict"] = time.perf_counter() - t2
+    return pred
+
+
+def execute_prediction(setup: TrialSetup, policy_name: str, pred: PosePrediction,
+                       planner_config: PlannerConfig | None = None, executor_config: ExecutorConfig | None = None,
+                       check_config: CheckConfig | None = None,
+                       on_tick: Callable[[Scene], None] | None = None) -> TrialResult:
+    """Plan with the predicted poses, execute in physics, settle and check."""
+    task, pair, scene, timings = setup.task, setup.pair, setup.scene, setup.timings
+    truth = ground_truth(scene)
+    ea = _pose_error(pred.T_world_a, truth.T_world_a, pair.symmetry_a, scene.center_a_local)
+    eb = _pose_error(pred.T_world_b, truth.T_world_b, pair.symmetry_b, scene.center_b_local)
     pred_errs = dict(pred_err_a_mm=ea[0], pred_err_a_deg=ea[1], pred_err_b_mm=eb[0], pred_err_b_deg=eb[1])
-    timings["predict"] = time.perf_counter() - t1
+
+    def result(success: bool, failure: str | None, detail: str, **kw) -> TrialResult:
+        t_mm, r_deg = _pose_error(scene.pose_a(), scene.pose_b(), pair.symmetry_a, scene.center_a_local)
+        return TrialResult(task=task.name, policy=policy_name, seed=setup.seed, shape_seed=setup.shape_seed,
+                           success=success, failure=failure, detail=detail, t_err_mm=t_mm, r_err_deg=r_deg,
+                           timings=timings, final_pose_a=scene.pose_a().tolist(), final_pose_b=scene.pose_b().tolist(),
+                           **pred_errs, **kw)
 
     t2 = time.perf_counter()
     q_start = scene.data.qpos[scene.robot_ids.arm_qpos_adr].copy()
@@ -118,7 +148,7 @@ def run_trial(task: TaskSpec, policy: Policy, seed: int, split: str = "test",
         plan = plan_assembly(task, pair, pred.T_world_a, pred.T_world_b, q_start, planner_config)
     except PlanningError as exc:
         timings["plan"] = time.perf_counter() - t2
-        return result(False, exc.reason, str(exc), **pred_errs)
+        return result(False, exc.reason, str(exc))
     timings["plan"] = time.perf_counter() - t2
 
     t3 = time.perf_counter()
@@ -130,9 +160,19 @@ def run_trial(task: TaskSpec, policy: Policy, seed: int, split: str = "test",
             run.failure, run.detail = "unstable", f"{bad} while settling"
     timings["simulate"] = time.perf_counter() - t3
     if run.failure is not None:
-        return result(False, run.failure, run.detail, sim_time=ex.sim_time, **pred_errs)
+        return result(False, run.failure, run.detail, sim_time=ex.sim_time)
 
     t4 = time.perf_counter()
     chk = check_trial(scene, plan.grasp_width, check_config)
     timings["check"] = time.perf_counter() - t4
-    return result(chk.success, chk.failure, chk.detail, sim_time=ex.sim_time, **pred_errs)
+    return result(chk.success, chk.failure, chk.detail, sim_time=ex.sim_time)
+
+
+def run_trial(task: TaskSpec, policy: Policy, seed: int, split: str = "test",
+              planner_config: PlannerConfig | None = None, executor_config: ExecutorConfig | None = None,
+              check_config: CheckConfig | None = None,
+              on_tick: Callable[[Scene], None] | None = None) -> TrialResult:
+    """One whole trial: build, scan, predict, plan, execute, settle, check."""
+    setup = setup_trial(task, seed, split)
+    pred = predict(setup, policy)
+    return execute_prediction(setup, policy.name, pred, planner_config, executor_config, check_config, on_tick)

@@ -1,0 +1,151 @@
+"""Pose-learning data: pairs from a task's shape seeds, as full surface clouds and as the cameras see them.
+
+    python -m simassembly.dataset --task bread --split train --shapes 200 [--out data/]
+
+For each shape seed (train split by default; never test shapes for training):
+
+* *full* clouds: ``n_points`` sampled evenly over each part's surface in the
+  canonical assembled frame, then moved by a uniformly random rotation and a
+  random offset — the paper's 1024 x 3 inputs;
+* *camera* clouds: the pair placed in a trial scene at a random initial pose
+  (drawn like a trial's) and scanned with the scene's depth cameras
+  (:mod:`simassembly.perception`), the arm at home — what a policy sees at test.
+
+Each sample stores the world-frame clouds and the ground truth ``M_X =
+T_canonical_observed`` (4x4) per object, plus its symmetry (continuous axis or
+zeros, and up to 8 discrete rotations). Written to ``<out>/<task>_<split>.npz``;
+training reads these files. Rotations are applied here once; training adds
+fresh random rotations on top (free for the equivariant net, needed by the
+non-equivariant ablations).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .errors import SimAssemblyError, UnknownNameError
+from .geometry import Symmetry, invert_pose, make_pose, random_rotation
+from .pairs import generate_pair
+from .pairs.base import ObjectPair
+from .tasks import TaskSpec, get_task
+
+MAX_DISCRETE = 8
+DEFAULT_DIR = Path("data")
+
+
+def symmetry_arrays(sym: Symmetry) -> tuple[np.ndarray, np.ndarray, int]:
+    """(axis (3,) or zeros, discrete (MAX_DISCRETE,3,3) padded with identity, number of discrete elements)."""
+    axis = np.zeros(3) if sym.continuous_axis is None else np.asarray(sym.continuous_axis, float)
+    disc = np.tile(np.eye(3), (MAX_DISCRETE, 1, 1))
+    n = min(len(sym.discrete), MAX_DISCRETE)
+    disc[:n] = np.asarray(sym.discrete[:n])
+    return axis, disc, n
+
+
+def surface_cloud(pair_part_mesh, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` points evenly spread over a mesh surface (area-weighted samples, then farthest-point thinning)."""
+    import trimesh
+
+    from .perception import farthest_point_sample
+
+    pts, _ = trimesh.sample.sample_surface(pair_part_mesh, 6 * n, seed=int(rng.integers(2**31)))
+    return farthest_point_sample(np.asarray(pts), n, rng)
+
+
+def full_sample(pair: ObjectPair, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Both parts' surface clouds, each moved to a random pose; ``m_*`` take them back to canonical."""
+    out: dict[str, np.ndarray] = {}
+    for key, part in (("a", pair.a), ("b", pair.b)):
+        T_obs_canon = make_pose(random_rotation(rng), rng.uniform(-0.3, 0.3, size=3))
+        canon = surface_cloud(part.mesh, n, rng)
+        out[f"cloud_{key}"] = canon @ T_obs_canon[:3, :3].T + T_obs_canon[:3, 3]
+        out[f"m_{key}"] = invert_pose(T_obs_canon)
+    return out
+
+
+def camera_sample(task: TaskSpec, pair: ObjectPair, rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
+    """The pair in a trial scene at a random pose, scanned by the depth cameras."""
+    from .perception import CameraConfig, scan_clouds
+    from .scene import build_scene
+
+    scene = build_scene(task, pair, rng)
+    cloud_a, cloud_b = scan_clouds(scene, CameraConfig(n_points=n), rng)
+    return {"cloud_a": cloud_a, "cloud_b": cloud_b, "m_a": invert_pose(scene.pose_a()), "m_b": invert_pose(scene.pose_b())}
+
+
+def build_dataset(task: TaskSpec, split: str, n_shapes: int, n_points: int = 1024, seed: int = 0,
+                  progress: bool = True) -> dict[str, np.ndarray]:
+    """Arrays over samples: ``{full,cam}_{cloud,m}_{a,b}``, symmetries, shape seeds."""
+    if split not in ("train", "test"):
+        raise UnknownNameError("split", split, ("train", "test"))
+    seeds = list(task.train_seeds if split == "train" else task.test_seeds)[:n_shapes]
+    rows: dict[str, list[np.ndarray]] = {}
+    it = seeds
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(seeds, desc=f"{task.name}/{split}", unit="shape", file=sys.stderr)
+    for shape_seed in it:
+        rng = np.random.default_rng([seed, shape_seed, 0xDA7A])
+        pair = generate_pair(task.name, task.generator, shape_seed, task.shape_ranges)
+        sample = {f"full_{k}": v for k, v in full_sample(pair, n_points, rng).items()}
+        sample.update({f"cam_{k}": v for k, v in camera_sample(task, pair, rng, n_points).items()})
+        for key, sym in (("a", pair.symmetry_a), ("b", pair.symmetry_b)):
+            axis, disc, nd = symmetry_arrays(sym)
+            sample[f"sym_axis_{key}"], sample[f"sym_disc_{key}"], sample[f"sym_n_{key}"] = axis, disc, np.array(nd)
+        sample["shape_seed"] = np.array(shape_seed)
+        for k, v in sample.items():
+            rows.setdefault(k, []).append(np.asarray(v))
+    data = {k: np.stack(v) for k, v in rows.items()}
+    for k in list(data):
+        if k.startswith(("full_cloud", "cam_cloud")):
+            data[k] = data[k].astype(np.float32)
+    return data
+
+
+def dataset_path(out_dir: Path, task: str, split: str) -> Path:
+    return Path(out_dir) / f"{task}_{split}.npz"
+
+
+def load_dataset(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path) as f:
+            return {k: f[k] for k in f.files}
+    except (OSError, ValueError) as exc:
+        raise SimAssemblyError(f"cannot read dataset {path}: {exc}; build it with python -m simassembly.dataset") from exc
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m simassembly.dataset", description="Write a pose-learning dataset (npz).")
+    p.add_argument("--task", required=True)
+    p.add_argument("--split", default="train")
+    p.add_argument("--shapes", type=int, default=200, help="number of shape seeds (from the split's start)")
+    p.add_argument("--points", type=int, default=1024)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=DEFAULT_DIR)
+    a = p.parse_args(argv)
+    try:
+        if a.shapes < 1 or a.points < 16:
+            raise SimAssemblyError(f"--shapes {a.shapes} / --points {a.points}: need >= 1 shape and >= 16 points")
+        task = get_task(a.task)
+        t0 = time.perf_counter()
+        data = build_dataset(task, a.split, a.shapes, a.points, a.seed)
+    except SimAssemblyError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    path = dataset_path(a.out, task.name, a.split)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, **data)
+    tmp.replace(path)
+    print(f"wrote {path}: {len(data['shape_seed'])} samples in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

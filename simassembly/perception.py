@@ -1,0 +1,144 @@
+"""Perception: depth + segmentation renders from the scene's fixed cameras -> one world-frame cloud per object.
+
+Per camera: render depth [m] and segmentation (geom ids) offscreen, back-project
+every pixel that shows A's or B's visual geom into the world frame (MuJoCo
+cameras look along -z with +y up), optionally add Gaussian depth noise; fuse the
+cameras, drop statistical outliers (mean distance to the k nearest neighbours
+more than ``outlier_std`` standard deviations above the average) and resample
+to ``n_points`` (farthest-point sampling seeded by ``rng``, repeating points if
+too few were seen). The learned policies get these arrays and nothing else.
+
+Rendering needs an OpenGL backend; ``simassembly/__init__.py`` selects EGL when
+the user has not set ``MUJOCO_GL`` and there is no display.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .errors import SimAssemblyError
+from .scene import CAMERAS, Scene
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Render size [px], points per object, depth noise [m], outlier filter."""
+
+    width: int = 320
+    height: int = 240
+    n_points: int = 1024
+    depth_noise: float = 0.0
+    outlier_k: int = 8
+    outlier_std: float = 2.5
+    cameras: tuple[str, ...] = CAMERAS
+
+
+def camera_intrinsics(model: mujoco.MjModel, cam_id: int, width: int, height: int) -> tuple[float, float, float]:
+    """Focal length [px] and principal point (cx, cy) [px] of a MuJoCo perspective camera."""
+    fovy = math.radians(float(model.cam_fovy[cam_id]))
+    f = 0.5 * height / math.tan(0.5 * fovy)
+    return f, 0.5 * width, 0.5 * height
+
+
+def backproject(depth: np.ndarray, mask: np.ndarray, f: float, cx: float, cy: float,
+                cam_pos: np.ndarray, cam_mat: np.ndarray) -> np.ndarray:
+    """World points (M,3) of the masked pixels of a depth image [m] (depth along the camera's -z)."""
+    v, u = np.nonzero(mask)
+    d = depth[v, u]
+    # pixel centres; image rows grow downwards while camera +y points up
+    x = (u + 0.5 - cx) / f * d
+    y = -(v + 0.5 - cy) / f * d
+    p_cam = np.stack([x, y, -d], axis=1)
+    return p_cam @ cam_mat.T + cam_pos
+
+
+def remove_outliers(points: np.ndarray, k: int, n_std: float) -> np.ndarray:
+    if len(points) <= k + 1:
+        return points
+    dist, _ = cKDTree(points).query(points, k=k + 1)
+    mean = dist[:, 1:].mean(axis=1)
+    keep = mean <= mean.mean() + n_std * mean.std()
+    return points[keep]
+
+
+def farthest_point_sample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` points spread evenly over the cloud (or all of them repeated at random when fewer)."""
+    m = len(points)
+    if m == 0:
+        raise SimAssemblyError("perception: an object is not visible in any camera")
+    if m <= n:
+        extra = rng.choice(m, size=n - m, replace=True)
+        return np.concatenate([points, points[extra]])
+    # subsample first: FPS is O(n*m) and the cloud is dense
+    if m > 8 * n:
+        points = points[rng.choice(m, size=8 * n, replace=False)]
+        m = len(points)
+    idx = np.empty(n, dtype=int)
+    idx[0] = int(rng.integers(m))
+    d2 = np.sum((points - points[idx[0]]) ** 2, axis=1)
+    for i in range(1, n):
+        idx[i] = int(np.argmax(d2))
+        d2 = np.minimum(d2, np.sum((points - points[idx[i]]) ** 2, axis=1))
+    return points[idx]
+
+
+class Scanner:
+    """Renders one scene's cameras; reuse it for several scans of the same model."""
+
+    def __init__(self, scene: Scene, config: CameraConfig | None = None):
+        self.scene = scene
+        self.cfg = config or CameraConfig()
+        self.renderer = mujoco.Renderer(scene.model, self.cfg.height, self.cfg.width)
+        self.cam_ids = [scene.model.camera(name).id for name in self.cfg.cameras]
+
+    def close(self) -> None:
+        self.renderer.close()
+
+    def raw_clouds(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Fused world-frame points of A and B from every camera, before filtering and resampling."""
+        s, r, cfg = self.scene, self.renderer, self.cfg
+        pts_a, pts_b = [], []
+        for cam in self.cam_ids:
+            r.update_scene(s.data, camera=cam)
+            r.enable_depth_rendering()
+            depth = r.render().astype(np.float64)
+            r.disable_depth_rendering()
+            r.enable_segmentation_rendering()
+            seg = r.render()
+            r.disable_segmentation_rendering()
+            ids, types = seg[..., 0], seg[..., 1]
+            is_geom = types == int(mujoco.mjtObj.mjOBJ_GEOM)
+            if cfg.depth_noise > 0:
+                depth = depth + rng.normal(0.0, cfg.depth_noise, size=depth.shape)
+            f, cx, cy = camera_intrinsics(s.model, cam, cfg.width, cfg.height)
+            pos, mat = s.data.cam_xpos[cam].copy(), s.data.cam_xmat[cam].reshape(3, 3).copy()
+            for geoms, out in ((s.a_geoms, pts_a), (s.b_geoms, pts_b)):
+                mask = is_geom & np.isin(ids, geoms)
+                if mask.any():
+                    out.append(backproject(depth, mask, f, cx, cy, pos, mat))
+        cat = lambda xs: np.concatenate(xs) if xs else np.zeros((0, 3))  # noqa: E731
+        return cat(pts_a), cat(pts_b)
+
+    def scan(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """(n_points,3) world-frame clouds of A and B [m]."""
+        raw_a, raw_b = self.raw_clouds(rng)
+        out = []
+        for raw in (raw_a, raw_b):
+            clean = remove_outliers(raw, self.cfg.outlier_k, self.cfg.outlier_std)
+            out.append(farthest_point_sample(clean, self.cfg.n_points, rng))
+        return out[0], out[1]
+
+
+def scan_clouds(scene: Scene, config: CameraConfig | None = None,
+                rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One scan of the scene as it is now: world-frame clouds (n_points,3) of A and B [m]."""
+    scanner = Scanner(scene, config)
+    try:
+        return scanner.scan(rng if rng is not None else np.random.default_rng(0))
+    finally:
+        scanner.close()
