@@ -26,7 +26,7 @@ def test_symmetric_equivalent_costs_nothing():
     rng = np.random.default_rng(1)
     clouds, M = _setup(rng)
     sym = Symmetry.from_annotation({"rotation": {"z": 0}})
-    M_equiv = np.array([rot_pose @ m for m, rot_pose in zip(M, [make_pose(rot_z(a)) for a in rng.uniform(0, 6, len(M))])])
+    M_equiv = np.array([rot_pose @ m for m, rot_pose in zip(M, [make_pose(rot_z(a)) for a in rng.uniform(0, 6, len(M))], strict=True)])
     e = pose_errors(M_equiv, M, clouds, [sym] * len(M))
     assert np.all(e.geodesic_deg < 1e-5) and np.all(e.rmse_r_deg < 1e-4)
     assert np.allclose(aligned_truth(M_equiv[0], M[0], sym), M_equiv[0], atol=1e-9)
