@@ -51,7 +51,7 @@ def surface_cloud(pair_part_mesh, n: int, rng: np.random.Generator) -> np.ndarra
     """``n`` points evenly spread over a mesh surface (area-weighted samples, then farthest-point thinning)."""
     import trimesh
 
-    from .perception import farthest_point_sample
+    from .pointclouds import farthest_point_sample
 
     pts, _ = trimesh.sample.sample_surface(pair_part_mesh, 6 * n, seed=int(rng.integers(2**31)))
     return farthest_point_sample(np.asarray(pts), n, rng)

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .errors import SimAssemblyError
+from .pointclouds import farthest_point_sample
 from .scene import CAMERAS, Scene
 
 
@@ -64,27 +64,6 @@ def remove_outliers(points: np.ndarray, k: int, n_std: float) -> np.ndarray:
     mean = dist[:, 1:].mean(axis=1)
     keep = mean <= mean.mean() + n_std * mean.std()
     return points[keep]
-
-
-def farthest_point_sample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` points spread evenly over the cloud (or all of them repeated at random when fewer)."""
-    m = len(points)
-    if m == 0:
-        raise SimAssemblyError("perception: an object is not visible in any camera")
-    if m <= n:
-        extra = rng.choice(m, size=n - m, replace=True)
-        return np.concatenate([points, points[extra]])
-    # subsample first: FPS is O(n*m) and the cloud is dense
-    if m > 8 * n:
-        points = points[rng.choice(m, size=8 * n, replace=False)]
-        m = len(points)
-    idx = np.empty(n, dtype=int)
-    idx[0] = int(rng.integers(m))
-    d2 = np.sum((points - points[idx[0]]) ** 2, axis=1)
-    for i in range(1, n):
-        idx[i] = int(np.argmax(d2))
-        d2 = np.minimum(d2, np.sum((points - points[idx[i]]) ** 2, axis=1))
-    return points[idx]
 
 
 class Scanner:

@@ -36,12 +36,22 @@ def _noisy_oracle(pose_noise: str = "30,20", **_: object) -> Policy:
     return NoisyOraclePolicy(noise_m, noise_rad)
 
 
-_FACTORIES: dict[str, Callable[..., Policy]] = {"oracle": _oracle, "noisy-oracle": _noisy_oracle}
+def _twobytwo(task: str | None = None, checkpoint: str | None = None, **_: object) -> Policy:
+    from .twobytwo import TwoByTwoPolicy
+
+    return TwoByTwoPolicy(task=task, checkpoint=checkpoint)
+
+
+_FACTORIES: dict[str, Callable[..., Policy]] = {"oracle": _oracle, "noisy-oracle": _noisy_oracle, "twobytwo": _twobytwo}
 POLICY_NAMES = tuple(sorted(_FACTORIES))
 
 
 def make_policy(name: str, **options: object) -> Policy:
-    """The policy registered as ``name``; unknown names list the valid ones."""
+    """The policy registered as ``name``; unknown names list the valid ones.
+
+    Options a policy does not use are ignored: ``pose_noise`` ("MM,DEG", noisy-oracle),
+    ``task`` and ``checkpoint`` (learned policies pick ``policies/<name>/<task>.pt``).
+    """
     if name not in _FACTORIES:
         raise UnknownNameError("policy", name, _FACTORIES)
     return _FACTORIES[name](**options)

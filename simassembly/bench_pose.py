@@ -1,0 +1,102 @@
+"""Pose benchmark on held-out test shapes: RMSE(T), MAE(T), RMSE(R), median geodesic, Chamfer — markdown.
+
+    python -m simassembly.bench_pose --task bread --policy twobytwo [--shapes 20] [--data data/]
+
+Uses ``<data>/<task>_test.npz`` (built here from the task's *test* shape seeds
+when missing: full surface clouds at random poses and camera clouds from a
+trial scene). Prints one table per cloud kind (full, camera) with a row per
+object (A, B) and their mean, plus the policy's median inference time per pair.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .dataset import DEFAULT_DIR, build_dataset, dataset_path, load_dataset
+from .errors import SimAssemblyError
+from .geometry import Symmetry
+from .metrics import pose_errors
+from .policies import POLICY_NAMES, make_policy
+from .tasks import get_task
+
+
+def _symmetries(data: dict[str, np.ndarray], obj: str) -> list[Symmetry]:
+    out = []
+    for axis, disc, n in zip(data[f"sym_axis_{obj}"], data[f"sym_disc_{obj}"], data[f"sym_n_{obj}"], strict=True):
+        a = None if np.linalg.norm(axis) < 0.5 else np.asarray(axis, float)
+        out.append(Symmetry(continuous_axis=a, discrete=tuple(np.asarray(disc[: int(n)], float))))
+    return out
+
+
+def benchmark(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, checkpoint: str | None = None) -> str:
+    task = get_task(task_name)
+    path = dataset_path(data_dir, task.name, "test")
+    data = load_dataset(path) if path.exists() else None
+    if data is None or len(data["shape_seed"]) < n_shapes:
+        data = build_dataset(task, "test", n_shapes)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path, **data)
+    data = {k: v[:n_shapes] for k, v in data.items()}
+    policy = make_policy(policy_name, task=task.name, checkpoint=checkpoint)
+    if policy.uses_ground_truth:
+        raise SimAssemblyError(f"policy {policy_name!r} reads ground truth; the pose benchmark is for learned policies")
+    syms = {o: _symmetries(data, o) for o in ("a", "b")}
+    lines = [f"## Pose benchmark: task {task.name}, policy {policy_name}, {len(data['shape_seed'])} test shapes", ""]
+    latencies = []
+    for kind in ("full", "cam"):
+        preds = {"a": [], "b": []}
+        for i in range(len(data["shape_seed"])):
+            t0 = time.perf_counter()
+            p = policy.predict(data[f"{kind}_cloud_a"][i].astype(np.float64), data[f"{kind}_cloud_b"][i].astype(np.float64))
+            latencies.append(time.perf_counter() - t0)
+            preds["a"].append(p.m_a)
+            preds["b"].append(p.m_b)
+        errs = {o: pose_errors(np.array(preds[o]), data[f"{kind}_m_{o}"], data[f"{kind}_cloud_{o}"].astype(np.float64), syms[o])
+                for o in ("a", "b")}
+        lines += [f"### {'full surface clouds' if kind == 'full' else 'camera clouds'}", "",
+                  "| object | RMSE(T) [m] | MAE(T) [m] | RMSE(R) [deg] | median geodesic [deg] | Chamfer [m^2] |",
+                  "|---|---|---|---|---|---|"]
+        rows = []
+        for o, label in (("a", "A"), ("b", "B")):
+            e = errs[o]
+            row = [e.rmse_t.mean(), e.mae_t.mean(), e.rmse_r_deg.mean(), float(np.median(e.geodesic_deg)), e.chamfer.mean()]
+            rows.append(row)
+            lines.append(f"| {label} | {row[0]:.4f} | {row[1]:.4f} | {row[2]:.2f} | {row[3]:.2f} | {row[4]:.2e} |")
+        mean = np.mean(rows, axis=0)
+        lines += [f"| mean | {mean[0]:.4f} | {mean[1]:.4f} | {mean[2]:.2f} | {mean[3]:.2f} | {mean[4]:.2e} |", ""]
+    lines.append(f"inference: median {1000 * statistics.median(latencies):.0f} ms per pair "
+                 f"(max {1000 * max(latencies):.0f} ms), {len(latencies)} pairs")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m simassembly.bench_pose", description=__doc__.split("\n")[0])
+    p.add_argument("--task", required=True)
+    p.add_argument("--policy", default="twobytwo", help=f"one of: {', '.join(POLICY_NAMES)}")
+    p.add_argument("--checkpoint", default=None)
+    p.add_argument("--shapes", type=int, default=20)
+    p.add_argument("--data", type=Path, default=DEFAULT_DIR)
+    p.add_argument("--card", type=Path, default=None, help="append the table to this model card")
+    a = p.parse_args(argv)
+    try:
+        if a.shapes < 1:
+            raise SimAssemblyError(f"--shapes {a.shapes}: must be >= 1")
+        table = benchmark(a.task, a.policy, a.shapes, a.data, a.checkpoint)
+        print(table)
+        if a.card:
+            with open(a.card, "a") as f:
+                f.write("\n" + table.replace("## Pose", "## Test-shape pose") + "\n")
+    except SimAssemblyError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

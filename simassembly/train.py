@@ -1,0 +1,297 @@
+"""Train the two-step pose network on a task's dataset (or several tasks'): resumable, time-budgeted.
+
+    python -m simassembly.train --task bread [--minutes 20] [--out policies/twobytwo]
+    python -m simassembly.train --task cup,flower,bread,plug --name all   # multi-task
+
+Reads ``data/<task>_train.npz`` (``python -m simassembly.dataset``). Every
+shape gives two samples: its full surface clouds and its camera clouds. Each
+step draws a batch, subsamples each cloud to the network's point count and
+applies a fresh uniformly random rotation to both clouds of a pair. The last
+``--val-frac`` of the shapes is held out for validation (train split still:
+test shapes are never read here).
+
+Two-step strategy (paper): Branch B learns B's pose from B's cloud; Branch A
+learns A's pose from A's cloud and B moved to canonical by B's *ground-truth*
+pose. The branches share no parameters, so one optimiser over both is two
+separate trainings. A checkpoint (model, optimiser, step, RNG, config) is
+written every ``--save-every`` steps to ``<out>/<name>.ckpt.pt``; rerunning
+the same command resumes it. The final weights go to ``<out>/<name>.pt`` with
+a model card ``<out>/<name>.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .dataset import DEFAULT_DIR, dataset_path, load_dataset
+from .errors import ConfigError, SimAssemblyError
+from .geometry import make_pose, random_rotation
+from .learning.rotations import SymmetryBatch
+from .learning.twostep import TwoStepConfig, TwoStepNet, pose_loss, targets_from_matrix
+from .tasks import get_task
+
+DEFAULT_OUT = Path("policies/twobytwo")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    tasks: tuple[str, ...]
+    name: str
+    minutes: float = 20.0
+    max_steps: int = 100_000
+    batch: int = 8
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    val_frac: float = 0.1
+    save_every: int = 100
+    seed: int = 0
+    threads: int = 2
+    # 256 points: the kNN graph is quadratic in N; 512 points cost 5x per step on these CPUs
+    model: TwoStepConfig = dataclasses.field(default_factory=lambda: TwoStepConfig(n_points=256))
+
+
+class PairSamples:
+    """Samples (full + camera clouds of every shape) of one or more tasks, as float64 arrays."""
+
+    def __init__(self, datas: list[dict[str, np.ndarray]]):
+        cols: dict[str, list[np.ndarray]] = {k: [] for k in ("cloud_a", "cloud_b", "m_a", "m_b")}
+        syms: dict[str, list[np.ndarray]] = {k: [] for k in ("axis_a", "disc_a", "axis_b", "disc_b")}
+        for d in datas:
+            for kind in ("full", "cam"):
+                for k in cols:
+                    cols[k].append(d[f"{kind}_{k}"].astype(np.float64))
+                for k in syms:
+                    obj = k[-1]
+                    syms[k].append(d[f"sym_{k[:-2]}_{obj}"])
+        self.arrays = {k: np.concatenate(v) for k, v in {**cols, **syms}.items()}
+        self.n = len(self.arrays["cloud_a"])
+
+    def subset(self, idx: np.ndarray) -> PairSamples:
+        out = object.__new__(PairSamples)
+        out.arrays = {k: v[idx] for k, v in self.arrays.items()}
+        out.n = len(idx)
+        return out
+
+
+def make_batch(s: PairSamples, idx: np.ndarray, n_points: int, rng: np.random.Generator, rotate: bool = True):
+    """Tensors for one batch: subsampled clouds, randomly rotated, with targets and symmetries."""
+    pts_a, pts_b, ma, mb = [], [], [], []
+    for i in idx:
+        ca, cb = s.arrays["cloud_a"][i], s.arrays["cloud_b"][i]
+        ca = ca[rng.choice(len(ca), n_points, replace=False)]
+        cb = cb[rng.choice(len(cb), n_points, replace=False)]
+        T = make_pose(random_rotation(rng)) if rotate else np.eye(4)
+        R = T[:3, :3]
+        pts_a.append(ca @ R.T)
+        pts_b.append(cb @ R.T)
+        Tinv = T.T.copy()  # a pure rotation
+        ma.append(s.arrays["m_a"][i] @ Tinv)
+        mb.append(s.arrays["m_b"][i] @ Tinv)
+    pts_a, pts_b, ma, mb = (np.stack(x) for x in (pts_a, pts_b, ma, mb))
+    Ra, oa = targets_from_matrix(ma, pts_a.mean(1))
+    Rb, ob = targets_from_matrix(mb, pts_b.mean(1))
+    # B in its ground-truth canonical pose, Branch A's input during training
+    canon_b = np.einsum("bij,bnj->bni", mb[:, :3, :3], pts_b) + mb[:, None, :3, 3]
+    sym = lambda o: SymmetryBatch(  # noqa: E731
+        axis=torch.as_tensor(s.arrays[f"axis_{o}"][idx], dtype=torch.float32),
+        has_axis=torch.as_tensor(np.linalg.norm(s.arrays[f"axis_{o}"][idx], axis=1) > 0.5),
+        discrete=torch.as_tensor(s.arrays[f"disc_{o}"][idx], dtype=torch.float32))
+    f = lambda x: torch.as_tensor(x, dtype=torch.float32)  # noqa: E731
+    return dict(pts_a=f(pts_a), pts_b=f(pts_b), canon_b=f(canon_b), Ra=f(Ra), oa=f(oa), Rb=f(Rb), ob=f(ob),
+                sym_a=sym("a"), sym_b=sym("b"))
+
+
+def losses(net: TwoStepNet, batch: dict, cfg: TwoStepConfig):
+    pb = net.branch_b(batch["pts_b"])
+    pa = net.branch_a(batch["pts_a"], batch["canon_b"])
+    lb = pose_loss(pb, batch["Rb"], batch["ob"], batch["sym_b"], cfg.lambda_rot, cfg.lambda_trans)
+    la = pose_loss(pa, batch["Ra"], batch["oa"], batch["sym_a"], cfg.lambda_rot, cfg.lambda_trans)
+    return la, lb
+
+
+def evaluate(net: TwoStepNet, val: PairSamples, cfg: TwoStepConfig, rng: np.random.Generator, batch: int = 16) -> dict:
+    """Mean errors on held-out shapes, Branch A fed B's *ground-truth* canonical cloud (its training condition)."""
+    net.eval()
+    sums = {"rot_a_deg": 0.0, "trans_a_mm": 0.0, "rot_b_deg": 0.0, "trans_b_mm": 0.0}
+    with torch.no_grad():
+        for start in range(0, val.n, batch):
+            idx = np.arange(start, min(start + batch, val.n))
+            la, lb = losses(net, make_batch(val, idx, cfg.n_points, rng), cfg)
+            w = len(idx)
+            sums["rot_a_deg"] += math.degrees(float(la.rot)) * w
+            sums["trans_a_mm"] += 1000 * float(la.trans) * w
+            sums["rot_b_deg"] += math.degrees(float(lb.rot)) * w
+            sums["trans_b_mm"] += 1000 * float(lb.trans) * w
+    net.train()
+    return {k: v / max(val.n, 1) for k, v in sums.items()}
+
+
+def save_policy(path: Path, net: TwoStepNet, cfg: TrainConfig, info: dict) -> None:
+    payload = {"format": "simassembly-twobytwo-v1", "model_config": dataclasses.asdict(cfg.model),
+               "train_config": {k: v for k, v in dataclasses.asdict(cfg).items() if k != "model"},
+               "state_dict": {k: v.half() if v.is_floating_point() else v for k, v in net.state_dict().items()},
+               "info": info}
+    tmp = path.with_suffix(".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(path)
+
+
+def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    datas = []
+    for t in cfg.tasks:
+        get_task(t)
+        p = dataset_path(data_dir, t, "train")
+        if not p.exists():
+            raise SimAssemblyError(f"no dataset {p}; build it with: python -m simassembly.dataset --task {t}")
+        datas.append(load_dataset(p))
+    # hold out the last shapes of each task (both of their samples)
+    train_idx, val_idx, offset = [], [], 0
+    full = PairSamples(datas)
+    for d in datas:
+        n = len(d["shape_seed"])
+        n_val = max(1, int(round(cfg.val_frac * n)))
+        for kind_off in (0, n):  # full block then camera block of this task
+            base = offset + kind_off
+            train_idx.extend(range(base, base + n - n_val))
+            val_idx.extend(range(base + n - n_val, base + n))
+        offset += 2 * n
+    train_set, val_set = full.subset(np.array(train_idx)), full.subset(np.array(val_idx))
+
+    net = TwoStepNet(cfg.model)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ckpt = out_dir / f"{cfg.name}.ckpt.pt"
+    step, elapsed, history = 0, 0.0, []
+    rng = np.random.default_rng(cfg.seed)
+    if ckpt.exists():
+        state = torch.load(ckpt, weights_only=False)
+        net.load_state_dict(state["model"])
+        opt.load_state_dict(state["optim"])
+        step, elapsed, history = state["step"], state["elapsed"], state["history"]
+        rng.bit_generator.state = state["rng"]
+        print(f"resumed {ckpt} at step {step} ({elapsed / 60:.1f} min)", file=sys.stderr)
+    sched_total = cfg.max_steps
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=int(cfg.minutes * 60), initial=int(elapsed), unit="s", desc=f"train {cfg.name}", file=sys.stderr)
+    t_last = time.perf_counter()
+    run_a = run_b = None
+    while step < sched_total and elapsed < cfg.minutes * 60:
+        idx = rng.choice(train_set.n, cfg.batch, replace=False)
+        batch = make_batch(train_set, idx, cfg.model.n_points, rng)
+        # cosine decay over the time budget (the budget, not a step count, is what is fixed)
+        for g in opt.param_groups:
+            g["lr"] = cfg.lr * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(elapsed / (cfg.minutes * 60), 1.0))))
+        la, lb = losses(net, batch, cfg.model)
+        opt.zero_grad()
+        (la.total + lb.total).backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), 5.0)
+        opt.step()
+        step += 1
+        fa, fb = float(la.total.detach()), float(lb.total.detach())
+        run_a = fa if run_a is None else 0.98 * run_a + 0.02 * fa
+        run_b = fb if run_b is None else 0.98 * run_b + 0.02 * fb
+        now = time.perf_counter()
+        elapsed += now - t_last
+        bar.update(int(elapsed) - bar.n)
+        t_last = now
+        if step % 20 == 0:
+            bar.set_postfix_str(f"step {step} loss A {run_a:.3f} B {run_b:.3f} "
+                                f"(rot A {math.degrees(float(la.rot)):.0f} deg, B {math.degrees(float(lb.rot)):.0f} deg)")
+        if step % cfg.save_every == 0:
+            history.append({"step": step, "minutes": elapsed / 60, "loss_a": run_a, "loss_b": run_b})
+            tmp = ckpt.with_suffix(".tmp")
+            torch.save({"model": net.state_dict(), "optim": opt.state_dict(), "step": step, "elapsed": elapsed,
+                        "history": history, "rng": rng.bit_generator.state}, tmp)
+            tmp.replace(ckpt)
+    bar.close()
+    val = evaluate(net, val_set, cfg.model, np.random.default_rng(123))
+    info = {"steps": step, "train_minutes": elapsed / 60, "n_train_samples": train_set.n, "n_val_samples": val_set.n,
+            "val": val, "history": history[-20:], "tasks": list(cfg.tasks)}
+    save_policy(out_dir / f"{cfg.name}.pt", net, cfg, info)
+    write_model_card(out_dir / f"{cfg.name}.md", cfg, info, sum(p.numel() for p in net.parameters()))
+    return info
+
+
+def write_model_card(path: Path, cfg: TrainConfig, info: dict, n_params: int) -> None:
+    """The card: what was trained on what, for how long, and how it scores on held-out train-split shapes."""
+    v = info["val"]
+    m = dataclasses.asdict(cfg.model)
+    text = f"""# twobytwo checkpoint `{cfg.name}`
+
+The 2BY2 two-step network (Branch B: B's pose from B's cloud; Branch A: A's pose from A's cloud and B
+moved to canonical by B's pose), trained by `python -m simassembly.train --task {','.join(cfg.tasks)}
+--name {cfg.name} --minutes {cfg.minutes:g} --threads {cfg.threads}`.
+
+- Tasks: {', '.join(cfg.tasks)}; data `data/<task>_train.npz` from `python -m simassembly.dataset`
+  (train shape seeds only; each shape once as full surface clouds at a random pose and once as camera
+  clouds from a trial scene). {info['n_train_samples']} training samples, {info['n_val_samples']} held out
+  (the last {cfg.val_frac:.0%} of the train shapes).
+- Network: encoder `{m['encoder']}`, kNN {tuple(m['k'])}, dynamic graph {m['dynamic_graph']}, {m['channels']}
+  vector channels x {m['n_layers']} layers, {m['feat_channels']} output channels; {m['n_points']} points per cloud;
+  {n_params:,} parameters; weights stored as float16.
+- Equivariant by construction: VN layers, rotation head = two VN vectors -> Gram-Schmidt, translation =
+  one VN vector (offset of the canonical origin from the centroid); Branch A scales each of A's vector
+  channels by one invariant scalar of B (the released code's per-xyz scaling breaks equivariance).
+- Loss: {m['lambda_trans']:g} x L1(offset [m]) + {m['lambda_rot']:g} x geodesic [rad], minimised over symmetry.
+  Adam lr {cfg.lr:g} with cosine decay over the time budget, batch {cfg.batch}, fresh random rotation
+  and point subset per sample per step.
+- Training: {info['steps']} steps in {info['train_minutes']:.1f} min on {cfg.threads} CPU thread(s).
+
+## Held-out (train-split) shapes, Branch A fed ground-truth canonical B
+
+| | rotation [deg] | offset L1 [mm] |
+|---|---|---|
+| A | {v['rot_a_deg']:.1f} | {v['trans_a_mm']:.1f} |
+| B | {v['rot_b_deg']:.1f} | {v['trans_b_mm']:.1f} |
+
+Test-shape pose benchmark and robot trials: see below (appended by
+`python -m simassembly.bench_pose --task <task> --card {path.name}`) and the issue notes.
+"""
+    path.write_text(text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m simassembly.train", description="Train the two-step pose network.")
+    p.add_argument("--task", required=True, help="a task, or several separated by commas (multi-task)")
+    p.add_argument("--name", default=None, help="checkpoint name [the task name]")
+    p.add_argument("--minutes", type=float, default=20.0, help="training time budget [20]")
+    p.add_argument("--max-steps", type=int, default=100_000)
+    p.add_argument("--batch", type=int, default=8)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--data", type=Path, default=DEFAULT_DIR)
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    p.add_argument("--single-scale", action="store_true", help="ablation: one kNN scale (k=16)")
+    a = p.parse_args(argv)
+    tasks = tuple(t.strip() for t in a.task.split(",") if t.strip())
+    try:
+        if a.minutes <= 0 or a.batch < 1 or a.threads < 1:
+            raise ConfigError(f"--minutes {a.minutes}, --batch {a.batch}, --threads {a.threads}: must be positive")
+        model = TrainConfig.__dataclass_fields__["model"].default_factory()
+        if a.single_scale:
+            model = model.single_scale(16)
+        cfg = TrainConfig(tasks=tasks, name=a.name or "_".join(tasks), minutes=a.minutes, max_steps=a.max_steps,
+                          batch=a.batch, lr=a.lr, threads=a.threads, model=model)
+        info = train(cfg, a.data, a.out)
+    except SimAssemblyError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({k: v for k, v in info.items() if k != "history"}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
