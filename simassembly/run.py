@@ -28,11 +28,16 @@ import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import MISSING, asdict, dataclass, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .errors import ConfigError, SimAssemblyError, UnknownNameError
 from .policies import POLICY_NAMES, make_policy
 from .tasks import TaskSpec, get_task, task_names
 from .trial import SPLITS, TrialResult, failed_result, run_trial
+
+if TYPE_CHECKING:
+    from .policies import Policy
+    from .video import VideoSpec
 
 MAX_WORKERS = 64
 EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_FAILED = 2, 130, 1
@@ -48,6 +53,7 @@ class RunConfig:
     seed: int = 0
     split: str = "test"
     pose_noise: str = "30,20"
+    checkpoint: str | None = None
     json: str | None = None
     resume: bool = False
     workers: int = 1
@@ -77,7 +83,10 @@ def write_json_atomic(path: Path, payload: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        umask = os.umask(0)
+        os.umask(umask)
         with os.fdopen(fd, "w") as f:
+            os.fchmod(f.fileno(), 0o666 & ~umask)  # mkstemp's 0600 would hide results from other users
             json.dump(payload, f, indent=1)
             f.flush()
             os.fsync(f.fileno())
@@ -128,23 +137,22 @@ class TrialJob:
     seed: int
     split: str = "test"
     pose_noise: str = "30,20"
-    video: object | None = None  # a video.VideoSpec
+    video: VideoSpec | None = None
+    checkpoint: str | None = None
 
 
-_POLICIES: dict[tuple[str, str], object] = {}  # per process: policies are built once, via make_policy
+PolicyKey = tuple[str, str, str, str | None]  # policy, pose noise, task (learned policies load per task), checkpoint
+_WORKER_POLICIES: dict[PolicyKey, Policy] = {}  # a worker process builds each policy once
 
 
-def _policy_for(job: TrialJob):
-    key = (job.policy, job.pose_noise)
-    if key not in _POLICIES:
-        _POLICIES[key] = make_policy(job.policy, pose_noise=job.pose_noise)
-    return _POLICIES[key]
-
-
-def run_job(job: TrialJob, on_tick: Callable | None = None) -> TrialResult:
-    """One trial; a bug inside it becomes an ``internal_error`` result so the other trials go on."""
+def run_job(job: TrialJob, policies: dict[PolicyKey, Policy], on_tick: Callable | None = None) -> TrialResult:
+    """One trial, its policy from ``policies`` (built by make_policy on first use); a bug inside the
+    trial becomes an ``internal_error`` result so the other trials go on."""
     task = get_task(job.task)
-    policy = _policy_for(job)
+    key = (job.policy, job.pose_noise, job.task, job.checkpoint)
+    if key not in policies:
+        policies[key] = make_policy(job.policy, pose_noise=job.pose_noise, task=job.task, checkpoint=job.checkpoint)
+    policy = policies[key]
     video = None
     if job.video is not None:
         from .video import TrialVideo
@@ -190,7 +198,7 @@ def _worker_init() -> None:
 
 
 def _worker_run(job: TrialJob) -> TrialResult:
-    return run_job(job)
+    return run_job(job, _WORKER_POLICIES)
 
 
 def _terminate(pool) -> None:
@@ -215,8 +223,9 @@ def execute_jobs(jobs: Sequence[TrialJob], workers: int, on_result: Callable[[Tr
 
         ensure_gl_backend()
     if workers <= 1 or len(jobs) <= 1:
+        policies: dict[PolicyKey, Policy] = {}
         for job in jobs:
-            on_result(job, run_job(job))
+            on_result(job, run_job(job, policies))
         return
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -253,6 +262,7 @@ def parse_args(argv: list[str] | None) -> RunConfig:
     p.add_argument("--seed", type=int, default=0, help="base seed; trial i uses seed+i [0]")
     p.add_argument("--split", default="test", help=f"shape split, one of {', '.join(SPLITS)} [test]")
     p.add_argument("--pose-noise", default="30,20", help="noisy-oracle error MM,DEG [30,20]")
+    p.add_argument("--checkpoint", default=None, help="learned policies: checkpoint file [policies/<policy>/<task>.pt]")
     p.add_argument("--json", default=None, help="write results here (rewritten atomically after each trial)")
     p.add_argument("--resume", action="store_true", help="continue the run in --json: only the seeds it lacks")
     p.add_argument("--workers", type=int, default=1, help=f"trials in N processes, 1..{MAX_WORKERS} [1]")
@@ -264,7 +274,7 @@ def parse_args(argv: list[str] | None) -> RunConfig:
     p.add_argument("--video-msaa", type=int, default=0, help="multisamples per pixel, 0..8 (4: smoother, ~2x slower) [0]")
     a = p.parse_args(argv)
     return RunConfig(task=a.task, policy=a.policy, trials=a.trials, seed=a.seed, split=a.split,
-                     pose_noise=a.pose_noise, json=a.json, resume=a.resume, workers=a.workers, video=a.video,
+                     pose_noise=a.pose_noise, checkpoint=a.checkpoint, json=a.json, resume=a.resume, workers=a.workers, video=a.video,
                      video_camera=a.video_camera, video_size=a.video_size, video_fps=a.video_fps,
                      video_wrist=a.video_wrist, video_msaa=a.video_msaa)
 
@@ -350,7 +360,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         validate(cfg)
         task = get_task(cfg.task)
-        make_policy(cfg.policy, pose_noise=cfg.pose_noise)  # bad name/options fail here, before any trial
+        make_policy(cfg.policy, pose_noise=cfg.pose_noise, task=cfg.task, checkpoint=cfg.checkpoint)  # fails before any trial
         vspec = video_spec(cfg) if cfg.video else None
         sha = task_file_digest(task)
         done = load_results(Path(cfg.json), cfg, sha) if cfg.resume else []
@@ -362,7 +372,7 @@ def main(argv: list[str] | None = None) -> int:
     if cfg.json and not cfg.resume and Path(cfg.json).exists():
         print(f"note: overwriting {cfg.json} (use --resume to continue it)", file=sys.stderr)
     have = {r.seed for r in done}
-    jobs = [TrialJob(cfg.task, cfg.policy, s, cfg.split, cfg.pose_noise, vspec)
+    jobs = [TrialJob(cfg.task, cfg.policy, s, cfg.split, cfg.pose_noise, vspec, cfg.checkpoint)
             for s in range(cfg.seed, cfg.seed + cfg.trials) if s not in have]
     if cfg.resume:
         print(f"resuming {cfg.json}: {len(done)} of {cfg.trials} trials done, {len(jobs)} to run", file=sys.stderr)
@@ -387,8 +397,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_FAILED
     except (KeyboardInterrupt, WorkerDiedError) as exc:
         bar.close()
-        kept = f"; {len(results)} finished trials kept in {cfg.json}, continue with the same command plus --resume" \
-            if cfg.json else "; nothing kept (no --json)"
+        kept = f" and kept in {cfg.json}; continue with the same command plus --resume" if cfg.json else " (no --json: not kept)"
         why = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {exc}"
         print(f"\n{why}: {len(results)} of {cfg.trials} trials finished{kept}", file=sys.stderr)
         return EXIT_INTERRUPTED if isinstance(exc, KeyboardInterrupt) else EXIT_FAILED

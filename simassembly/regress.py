@@ -1,0 +1,228 @@
+"""The success-rate gate for CI: rerun fixed-seed trials and compare with a checked-in baseline.
+
+    python -m simassembly.regress [--policies oracle] [--tasks cup,plug] [--baseline PATH] [--workers 2]
+
+The baseline (default ``simassembly/baselines/success.json``) holds, per policy
+and task, the seed range and the success count it reached::
+
+    {"tolerance": 1,
+     "oracle": {"cup": {"seed": 0, "trials": 10, "successes": 10}, ...},
+     "noisy-oracle": {"options": {"pose_noise": "5,3"}, "cup": {...}}}
+
+A task fails the gate when its successes now fall below the baseline's by more
+than the tolerance (top level, or an entry's own ``"tolerance"``). Prints a table
+(task, policy, seeds, baseline, now, delta, verdict) and the failed seeds; exit 0
+when every row passes, 1 when one fails, 2 on bad input. All trials of all rows
+share one pool of ``--workers`` processes (run.py's machinery). ``--update``
+writes the measured counts back into the baseline file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import ConfigError, SimAssemblyError, UnknownNameError
+from .policies import POLICY_NAMES, make_policy
+from .run import MAX_WORKERS, TrialJob, WorkerDiedError, execute_jobs, write_json_atomic
+from .tasks import get_task, task_names
+from .trial import TrialResult
+
+DEFAULT_BASELINE = Path(__file__).resolve().parent / "baselines" / "success.json"
+_TOP_KEYS = ("tolerance", "comment")
+_POLICY_KEYS = ("options",)
+_OPTION_KEYS = ("pose_noise",)
+
+
+@dataclass
+class GateRow:
+    """One (policy, task) line of the gate."""
+
+    policy: str
+    task: str
+    seed: int
+    trials: int
+    baseline: int  # successes in the baseline
+    tolerance: int
+    pose_noise: str = "30,20"
+    results: list[TrialResult] = field(default_factory=list)
+
+    @property
+    def now(self) -> int:
+        return sum(r.success for r in self.results)
+
+    @property
+    def verdict(self) -> str:
+        if len(self.results) < self.trials:
+            return "INCOMPLETE"
+        if self.now < self.baseline - self.tolerance:
+            return "FAIL"
+        return "better" if self.now > self.baseline else "ok"
+
+
+def _int(value: object, where: str, lo: int, hi: int | None = None) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or value < lo or (hi is not None and value > hi):
+        rng = f"{lo}..{hi}" if hi is not None else f">= {lo}"
+        raise ConfigError(f"{where} = {value!r}: expected an integer {rng}")
+    return value
+
+
+def load_baseline(path: Path, policies: list[str] | None = None, tasks: list[str] | None = None) -> list[GateRow]:
+    """The gate rows of ``path``, filtered to ``policies``/``tasks``; every problem names the file and key."""
+    try:
+        raw = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"--baseline {str(path)!r}: no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"--baseline {str(path)!r}: not readable JSON ({exc})") from None
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: expected a JSON object of policy -> task -> entry")
+    tol = _int(raw.get("tolerance", 0), f"{path}: tolerance", 0)
+    known_tasks = task_names()
+    in_file = [k for k in raw if k not in _TOP_KEYS]
+    for name in in_file:
+        if name not in POLICY_NAMES:
+            raise ConfigError(f"{path}: unknown policy {name!r}; valid choices: {', '.join(POLICY_NAMES)} "
+                              f"(top-level keys besides policies: {', '.join(_TOP_KEYS)})")
+    for name in policies or []:
+        if name not in in_file:
+            raise UnknownNameError(f"policy in baseline {path.name}", name, in_file)
+    rows: list[GateRow] = []
+    for pol in policies or in_file:
+        entry = raw[pol]
+        if not isinstance(entry, dict):
+            raise ConfigError(f"{path}: {pol}: expected an object of task -> entry")
+        opts = entry.get("options", {})
+        if not isinstance(opts, dict) or set(opts) - set(_OPTION_KEYS):
+            raise ConfigError(f"{path}: {pol}.options = {opts!r}; valid keys: {', '.join(_OPTION_KEYS)}")
+        pose_noise = str(opts.get("pose_noise", "30,20"))
+        if pol in ("oracle", "noisy-oracle"):
+            make_policy(pol, pose_noise=pose_noise)  # bad options fail before any trial
+        pol_tasks = [k for k in entry if k not in _POLICY_KEYS]
+        for t in pol_tasks:
+            if t not in known_tasks:
+                raise UnknownNameError(f"task in {path.name} ({pol})", t, known_tasks)
+        for t in tasks or []:
+            if t not in known_tasks:
+                raise UnknownNameError("task", t, known_tasks)
+        for t in tasks or pol_tasks:
+            if t not in pol_tasks:
+                raise ConfigError(f"{path}: no baseline for task {t!r} under policy {pol!r}; "
+                                  f"it has: {', '.join(pol_tasks)} (run with --update to add it)")
+            e, where = entry[t], f"{path}: {pol}.{t}"
+            if not isinstance(e, dict) or set(e) - {"seed", "trials", "successes", "tolerance"}:
+                raise ConfigError(f"{where} = {e!r}: expected {{seed, trials, successes[, tolerance]}}")
+            n = _int(e.get("trials"), f"{where}.trials", 1)
+            rows.append(GateRow(policy=pol, task=t, seed=_int(e.get("seed", 0), f"{where}.seed", 0), trials=n,
+                                baseline=_int(e.get("successes"), f"{where}.successes", 0, n),
+                                tolerance=_int(e.get("tolerance", tol), f"{where}.tolerance", 0), pose_noise=pose_noise))
+    return rows
+
+
+def run_gate(rows: list[GateRow], workers: int, progress: bool = True) -> None:
+    """Run every row's trials in one pool; fills ``row.results`` in seed order."""
+    for row in rows:
+        get_task(row.task)  # a malformed task file fails before the pool starts
+    jobs, owner = [], {}
+    for row in rows:
+        for s in range(row.seed, row.seed + row.trials):
+            job = TrialJob(row.task, row.policy, s, "test", row.pose_noise)
+            jobs.append(job)
+            owner[job] = row
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), desc="regress", unit="trial", file=sys.stderr)
+
+    def record(job: TrialJob, r: TrialResult) -> None:
+        owner[job].results.append(r)
+        if bar is not None:
+            bar.update(1)
+
+    try:
+        execute_jobs(jobs, workers, record)
+    finally:
+        if bar is not None:
+            bar.close()
+    for row in rows:
+        row.results.sort(key=lambda r: r.seed)
+
+
+def format_gate(rows: list[GateRow]) -> str:
+    head = f"{'task':<8} {'policy':<14} {'seeds':<9} {'baseline':>8} {'now':>6} {'delta':>5} {'tol':>3}  verdict"
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        seeds = f"{r.seed}..{r.seed + r.trials - 1}"
+        lines.append(f"{r.task:<8} {r.policy:<14} {seeds:<9} {f'{r.baseline}/{r.trials}':>8} {f'{r.now}/{r.trials}':>6} "
+                     f"{r.now - r.baseline:>+5d} {r.tolerance:>3}  {r.verdict}")
+    for r in rows:
+        bad = [x for x in r.results if not x.success]
+        if bad:
+            lines.append(f"  {r.task}/{r.policy} failed seeds: " + ", ".join(f"{x.seed} ({x.failure})" for x in bad))
+    return "\n".join(lines)
+
+
+def update_baseline(path: Path, rows: list[GateRow]) -> None:
+    raw = json.loads(path.read_text()) if path.is_file() else {"tolerance": 1}
+    for r in rows:
+        raw.setdefault(r.policy, {})
+        raw[r.policy][r.task] = {"seed": r.seed, "trials": r.trials, "successes": r.now}
+    write_json_atomic(path, raw)
+
+
+def _names(text: str | None) -> list[str] | None:
+    return [s for s in (x.strip() for x in text.split(",")) if s] if text else None
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m simassembly.regress", description="Success-rate gate against a baseline.")
+    p.add_argument("--baseline", type=Path, default=DEFAULT_BASELINE, help=f"baseline JSON [{DEFAULT_BASELINE.name}]")
+    p.add_argument("--policies", default=None, help="comma-separated policies [all in the baseline]")
+    p.add_argument("--tasks", default=None, help="comma-separated tasks [all in the baseline]")
+    p.add_argument("--workers", type=int, default=2, help=f"processes, 1..{MAX_WORKERS} [2]")
+    p.add_argument("--json", type=Path, default=None, help="also write the gate's rows and trials here")
+    p.add_argument("--update", action="store_true", help="write the measured successes into the baseline file")
+    a = p.parse_args(argv)
+    try:
+        if not 1 <= a.workers <= MAX_WORKERS:
+            raise ConfigError(f"--workers {a.workers}: must be an integer in 1..{MAX_WORKERS} "
+                              f"(this machine has {os.cpu_count()} CPU cores)")
+        rows = load_baseline(a.baseline, _names(a.policies), _names(a.tasks))
+        if not rows:
+            raise ConfigError(f"{a.baseline}: no (policy, task) entries to run")
+        t0 = time.perf_counter()
+        run_gate(rows, a.workers)
+    except WorkerDiedError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except SimAssemblyError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("\ninterrupted", file=sys.stderr)
+        return 130
+    print(format_gate(rows))
+    failed = [r for r in rows if r.verdict in ("FAIL", "INCOMPLETE")]
+    n = sum(r.trials for r in rows)
+    print(f"\n{len(rows) - len(failed)}/{len(rows)} rows pass, {n} trials in {time.perf_counter() - t0:.0f} s "
+          f"({a.workers} workers): {'FAILED' if failed else 'passed'}")
+    if a.json:
+        write_json_atomic(a.json, {"baseline": str(a.baseline), "passed": not failed, "rows": [
+            {"task": r.task, "policy": r.policy, "seed": r.seed, "trials": r.trials, "baseline": r.baseline,
+             "now": r.now, "tolerance": r.tolerance, "verdict": r.verdict, "trials_detail": [x.to_json() for x in r.results]}
+            for r in rows]})
+    if a.update:
+        update_baseline(a.baseline, rows)
+        print(f"updated {a.baseline}")
+        return 0
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

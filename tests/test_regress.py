@@ -1,0 +1,68 @@
+"""The success-rate gate: the checked-in baseline is valid, an unmet baseline fails, a broken grasp fails the gate."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from simassembly import planner
+from simassembly.errors import ConfigError
+from simassembly.geometry import make_pose
+from simassembly.regress import DEFAULT_BASELINE, load_baseline
+from simassembly.regress import main as regress_main
+from simassembly.tasks import task_names
+
+
+def _baseline(tmp_path, payload) -> str:
+    p = tmp_path / "baseline.json"
+    p.write_text(json.dumps(payload))
+    return str(p)
+
+
+def test_checked_in_baseline_covers_every_task_for_oracle():
+    rows = load_baseline(DEFAULT_BASELINE, ["oracle"])
+    assert sorted(r.task for r in rows) == sorted(task_names())
+    assert all(r.trials >= 10 and r.tolerance >= 0 for r in rows)
+
+
+@pytest.mark.parametrize("payload, needle", [
+    ({"magic": {}}, "magic"),
+    ({"oracle": {"toast": {"seed": 0, "trials": 1, "successes": 1}}}, "toast"),
+    ({"oracle": {"cup": {"seed": 0, "trials": 2, "successes": 3}}}, "successes = 3"),
+    ({"oracle": {"cup": {"seed": -1, "trials": 2, "successes": 1}}}, "seed = -1"),
+    ({"tolerance": "one", "oracle": {}}, "tolerance"),
+])
+def test_bad_baseline_is_a_config_error(tmp_path, payload, needle):
+    with pytest.raises(ConfigError, match=needle):
+        load_baseline(Path(_baseline(tmp_path, payload)))
+
+
+def test_gate_cli_bad_input_exit_2(tmp_path, capsys):
+    path = _baseline(tmp_path, {"oracle": {"cup": {"seed": 0, "trials": 1, "successes": 1}}})
+    assert regress_main(["--baseline", path, "--tasks", "plug"]) == 2
+    assert "plug" in capsys.readouterr().err
+    assert regress_main(["--baseline", path, "--policies", "noisy-oracle"]) == 2
+    assert regress_main(["--baseline", str(tmp_path / "none.json")]) == 2
+    assert regress_main(["--baseline", path, "--workers", "-1"]) == 2
+
+
+def test_gate_passes_then_fails_an_unmet_baseline(tmp_path, capsys):
+    ok = _baseline(tmp_path, {"tolerance": 0, "oracle": {"bread": {"seed": 0, "trials": 1, "successes": 1}}})
+    assert regress_main(["--baseline", ok, "--workers", "1"]) == 0
+    assert "passed" in capsys.readouterr().out
+    # 60 mm / 45 deg pose errors cannot assemble; a baseline claiming they do must fail the gate
+    unmet = _baseline(tmp_path, {"tolerance": 0, "noisy-oracle": {
+        "options": {"pose_noise": "60,45"}, "bread": {"seed": 0, "trials": 1, "successes": 1}}})
+    assert regress_main(["--baseline", unmet, "--workers", "1"]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL" in out and "FAILED" in out and "failed seeds: 0" in out
+
+
+def test_broken_grasp_fails_the_gate(tmp_path, monkeypatch, capsys):
+    """The TCP 3 cm off along the jaws' closing line: the oracle gate must notice (in-process, 1 worker)."""
+    real = planner.grasp_candidates
+    monkeypatch.setattr(planner, "grasp_candidates",
+                        lambda pair, n: [(T @ make_pose(translation=[0.0, 0.03, 0.0]), w) for T, w in real(pair, n)])
+    path = _baseline(tmp_path, {"tolerance": 1, "oracle": {"cup": {"seed": 0, "trials": 2, "successes": 2}}})
+    assert regress_main(["--baseline", path, "--workers", "1"]) == 1
+    assert "missed_grasp" in capsys.readouterr().out

@@ -1,0 +1,194 @@
+"""Runs that survive faults: bad input exits 2 without touching results, kill/Ctrl-C + --resume, unstable trials, workers."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import simassembly.run as run_mod
+from simassembly.policies import make_policy
+from simassembly.run import RunConfig, summarize, task_file_digest
+from simassembly.run import main as run_main
+from simassembly.tasks import get_task
+from simassembly.trial import failed_result
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _env() -> dict:
+    return {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "PYTHONUNBUFFERED": "1"}
+
+
+def _trials(path: Path) -> list[dict]:
+    try:
+        return json.loads(path.read_text())["trials"]
+    except (FileNotFoundError, json.JSONDecodeError, KeyError):
+        return []
+
+
+def _fake_results(path: Path, cfg: RunConfig, seeds, detail="from the file") -> str:
+    """A results file as a run of ``cfg`` would have left it, with placeholder trials (no physics)."""
+    task = get_task(cfg.task)
+    rs = [failed_result(task, make_policy(cfg.policy), s, cfg.split, "dropped", detail) for s in seeds]
+    run_mod.write_json_atomic(path, summarize(cfg, rs, task_file_digest(task)))
+    return path.read_text()
+
+
+@pytest.mark.parametrize("flags, needles", [
+    (["--trials", "0"], ["--trials 0", ">= 1"]),
+    (["--workers", "-2"], ["--workers -2", "1..64"]),
+    (["--workers", "0"], ["--workers 0"]),
+    (["--video", "V", "--video-size", "big"], ["big", "WIDTHxHEIGHT"]),
+    (["--split", "val"], ["val", "test", "train"]),
+    (["--policy", "magic"], ["magic", "noisy-oracle"]),
+])
+def test_bad_flags_exit_2_and_leave_results_alone(tmp_path, capsys, flags, needles):
+    out = tmp_path / "r.json"
+    before = _fake_results(out, RunConfig(task="cup"), [0])
+    assert run_main(["--task", "cup", "--json", str(out), *flags]) == 2
+    err = capsys.readouterr().err
+    assert all(n in err for n in needles), err
+    assert out.read_text() == before
+
+
+def test_resume_needs_json_and_a_readable_results_file(tmp_path, capsys):
+    assert run_main(["--task", "cup", "--resume"]) == 2
+    assert "--json" in capsys.readouterr().err
+    missing = tmp_path / "none.json"
+    assert run_main(["--task", "cup", "--resume", "--json", str(missing)]) == 2
+    assert "does not exist" in capsys.readouterr().err and not missing.exists()
+    for text, needle in (('{"task": "cup", "tri', "not readable JSON"), ('[1, 2]', "not a simassembly results file")):
+        bad = tmp_path / "bad.json"
+        bad.write_text(text)
+        assert run_main(["--task", "cup", "--resume", "--json", str(bad)]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and str(bad) in err
+        assert bad.read_text() == text
+
+
+def test_resume_refuses_another_run(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    before = _fake_results(out, RunConfig(task="bread", trials=3), [0])
+    for flags, needle in ((["--task", "cup"], "'bread' in the file, 'cup' now"),
+                          (["--task", "bread", "--policy", "noisy-oracle"], "'oracle' in the file, 'noisy-oracle' now"),
+                          (["--task", "bread", "--seed", "5"], "seed: 0 in the file, 5 now")):
+        assert run_main([*flags, "--trials", "3", "--resume", "--json", str(out)]) == 2
+        assert needle in capsys.readouterr().err
+    _fake_results(out, RunConfig(task="bread", trials=3), [0, 2])
+    assert run_main(["--task", "bread", "--trials", "2", "--resume", "--json", str(out)]) == 2
+    assert "seed 2" in capsys.readouterr().err
+    out.write_text(before)
+
+
+def test_resume_skips_seeds_in_the_file(tmp_path):
+    out = tmp_path / "r.json"
+    _fake_results(out, RunConfig(task="bread", trials=2), [0])
+    assert run_main(["--task", "bread", "--trials", "2", "--resume", "--json", str(out)]) == 0
+    trials = _trials(out)
+    assert [t["seed"] for t in trials] == [0, 1]
+    assert trials[0]["detail"] == "from the file"  # kept, not rerun
+    assert trials[1]["success"]
+
+
+def test_malformed_task_file_exit_2(tmp_path, monkeypatch, capsys):
+    tasks = tmp_path / "tasks"
+    tasks.mkdir()
+    good = (REPO / "tasks" / "bread.toml").read_text()
+    (tasks / "bread.toml").write_text(good.replace('mount = "table"', 'mount = "ceiling"'))
+    (tasks / "cup.toml").write_text("name = 'cup'\n[split\n")
+    monkeypatch.setenv("SIMASSEMBLY_TASKS_DIR", str(tasks))
+    out = tmp_path / "r.json"
+    out.write_text("keep me")
+    assert run_main(["--task", "bread", "--trials", "1", "--json", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "ceiling" in err and "table" in err and "wall" in err and "bread.toml" in err
+    assert run_main(["--task", "cup", "--trials", "1", "--json", str(out)]) == 2
+    assert "cup.toml" in capsys.readouterr().err
+    assert run_main(["--task", "plug", "--trials", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "plug" in err and "bread" in err and "cup" in err
+    assert out.read_text() == "keep me"
+
+
+def test_unstable_trial_is_a_recorded_failure_and_the_run_goes_on(tmp_path, monkeypatch):
+    real = run_mod.run_trial
+
+    def nan_on_seed_0(task, policy, seed, on_tick=None, **kw):
+        ticks = [0]
+
+        def inject(scene):  # the state blows up 0.5 s into the trial
+            ticks[0] += 1
+            if seed == 0 and ticks[0] == 50:
+                scene.data.qvel[0] = math.nan
+            if on_tick is not None:
+                on_tick(scene)
+        return real(task, policy, seed, on_tick=inject, **kw)
+
+    monkeypatch.setattr(run_mod, "run_trial", nan_on_seed_0)
+    out = tmp_path / "r.json"
+    assert run_main(["--task", "bread", "--trials", "2", "--json", str(out)]) == 0
+    t0, t1 = _trials(out)
+    assert not t0["success"] and t0["failure"] == "unstable" and "NaN" in t0["detail"]
+    assert t1["success"] and t1["seed"] == 1
+
+
+def test_killed_run_resumes_with_every_seed_once(tmp_path):
+    out = tmp_path / "r.json"
+    cmd = [sys.executable, "-m", "simassembly.run", "--task", "bread", "--trials", "3", "--json", str(out)]
+    p = subprocess.Popen(cmd, cwd=REPO, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 90
+        while not _trials(out) and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        p.send_signal(signal.SIGKILL)
+    finally:
+        p.wait(timeout=30)
+    first = _trials(out)
+    assert first, "no trial finished before the kill"
+    done = subprocess.run([*cmd, "--resume"], cwd=REPO, env=_env(), capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    final = _trials(out)
+    assert [t["seed"] for t in final] == [0, 1, 2]
+    assert final[: len(first)] == first  # finished trials kept as they were
+
+
+def test_ctrl_c_with_workers_keeps_finished_trials(tmp_path):
+    out = tmp_path / "r.json"
+    cmd = [sys.executable, "-m", "simassembly.run", "--task", "bread", "--trials", "6", "--workers", "2", "--json", str(out)]
+    # its own process group, like a shell job: Ctrl-C reaches the parent and the workers
+    p = subprocess.Popen(cmd, cwd=REPO, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not _trials(out) and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        os.killpg(p.pid, signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    trials = _trials(out)
+    if len(trials) < 6:  # interrupted before the end (the usual case)
+        assert p.returncode == 130, err[-2000:]
+        assert "--resume" in err and f"{len(trials)} of 6 trials finished" in err
+    assert len({t["seed"] for t in trials}) == len(trials) >= 1
+
+
+def _comparable(path: Path) -> list[str]:
+    return [json.dumps({k: v for k, v in t.items() if k != "timings"}, sort_keys=True) for t in _trials(path)]
+
+
+def test_workers_give_the_serial_results_in_seed_order(tmp_path):
+    args = ["--task", "bread", "--policy", "noisy-oracle", "--pose-noise", "3,2", "--trials", "2", "--seed", "6"]
+    assert run_main([*args, "--json", str(tmp_path / "serial.json")]) == 0
+    assert run_main([*args, "--workers", "2", "--json", str(tmp_path / "par.json")]) == 0
+    serial, par = _comparable(tmp_path / "serial.json"), _comparable(tmp_path / "par.json")
+    assert [json.loads(t)["seed"] for t in par] == [6, 7]
+    assert par == serial
