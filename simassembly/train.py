@@ -34,9 +34,9 @@ import torch
 
 from .dataset import DEFAULT_DIR, dataset_path, load_dataset
 from .errors import ConfigError, SimAssemblyError
-from .geometry import make_pose, random_rotation
+from .geometry import Symmetry, make_pose, random_rotation
 from .learning.rotations import SymmetryBatch
-from .learning.twostep import TwoStepConfig, TwoStepNet, pose_loss, targets_from_matrix
+from .learning.twostep import AxisInfo, TwoStepConfig, TwoStepNet, pose_loss, targets_from_matrix
 from .tasks import get_task
 
 DEFAULT_OUT = Path("policies/twobytwo")
@@ -74,12 +74,27 @@ class PairSamples:
                     syms[k].append(d[f"sym_{k[:-2]}_{obj}"])
         self.arrays = {k: np.concatenate(v) for k, v in {**cols, **syms}.items()}
         self.n = len(self.arrays["cloud_a"])
+        # the rotation head's symmetry layout per sample (category-level annotation)
+        for o in ("a", "b"):
+            lay = [AxisInfo.from_symmetry(symmetry_from_arrays(ax, dc))
+                   for ax, dc in zip(self.arrays[f"axis_{o}"], self.arrays[f"disc_{o}"], strict=True)]
+            self.arrays[f"layout_{o}"] = np.array(lay, dtype=np.int64)
 
     def subset(self, idx: np.ndarray) -> PairSamples:
         out = object.__new__(PairSamples)
         out.arrays = {k: v[idx] for k, v in self.arrays.items()}
         out.n = len(idx)
         return out
+
+
+def symmetry_from_arrays(axis: np.ndarray, disc: np.ndarray) -> Symmetry:
+    """The dataset's padded symmetry arrays back to a Symmetry (padding repeats the identity)."""
+    a = None if np.linalg.norm(axis) < 0.5 else np.asarray(axis, float)
+    return Symmetry(continuous_axis=a, discrete=tuple(np.asarray(disc, float)))
+
+
+def layout_info(layouts: np.ndarray) -> AxisInfo:
+    return AxisInfo.batch([(int(p), bool(c), bool(d)) for p, c, d in layouts])
 
 
 def make_batch(s: PairSamples, idx: np.ndarray, n_points: int, rng: np.random.Generator, rotate: bool = True):
@@ -107,12 +122,13 @@ def make_batch(s: PairSamples, idx: np.ndarray, n_points: int, rng: np.random.Ge
         discrete=torch.as_tensor(s.arrays[f"disc_{o}"][idx], dtype=torch.float32))
     f = lambda x: torch.as_tensor(x, dtype=torch.float32)  # noqa: E731
     return dict(pts_a=f(pts_a), pts_b=f(pts_b), canon_b=f(canon_b), Ra=f(Ra), oa=f(oa), Rb=f(Rb), ob=f(ob),
-                sym_a=sym("a"), sym_b=sym("b"))
+                sym_a=sym("a"), sym_b=sym("b"), info_a=layout_info(s.arrays["layout_a"][idx]),
+                info_b=layout_info(s.arrays["layout_b"][idx]))
 
 
 def losses(net: TwoStepNet, batch: dict, cfg: TwoStepConfig):
-    pb = net.branch_b(batch["pts_b"])
-    pa = net.branch_a(batch["pts_a"], batch["canon_b"])
+    pb = net.branch_b(batch["pts_b"], batch["info_b"])
+    pa = net.branch_a(batch["pts_a"], batch["canon_b"], batch["info_a"])
     lb = pose_loss(pb, batch["Rb"], batch["ob"], batch["sym_b"], cfg.lambda_rot, cfg.lambda_trans)
     la = pose_loss(pa, batch["Ra"], batch["oa"], batch["sym_a"], cfg.lambda_rot, cfg.lambda_trans)
     return la, lb
@@ -218,8 +234,12 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
             tmp.replace(ckpt)
     bar.close()
     val = evaluate(net, val_set, cfg.model, np.random.default_rng(123))
+    layouts = {}
+    for t, d in zip(cfg.tasks, datas, strict=True):
+        layouts[t] = {o: [int(x) for x in AxisInfo.from_symmetry(symmetry_from_arrays(d[f"sym_axis_{o}"][0], d[f"sym_disc_{o}"][0]))]
+                      for o in ("a", "b")}
     info = {"steps": step, "train_minutes": elapsed / 60, "n_train_samples": train_set.n, "n_val_samples": val_set.n,
-            "val": val, "history": history[-20:], "tasks": list(cfg.tasks)}
+            "val": val, "history": history[-20:], "tasks": list(cfg.tasks), "layouts": layouts}
     save_policy(out_dir / f"{cfg.name}.pt", net, cfg, info)
     write_model_card(out_dir / f"{cfg.name}.md", cfg, info, sum(p.numel() for p in net.parameters()))
     return info

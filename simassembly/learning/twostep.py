@@ -27,7 +27,10 @@ vector channel of A's per-point equivariant feature (:func:`fuse_channels`),
 which keeps equivariance in A's input. Rotation head: VN layers down to two
 vectors, Gram-Schmidt. Translation head: the same down to one vector (the
 offset). The heads mix vector channels with coefficients from invariant
-features, so they stay exactly equivariant.
+features, so they stay exactly equivariant. The rotation head puts the first
+vector on the object's symmetry axis and takes the second axis from a
+per-point second moment (:func:`symmetric_frame`): pooled vectors of a
+symmetric shape all lie on its axis, so plain Gram-Schmidt cannot learn it.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ import torch
 from torch import nn
 
 from .encoders import EncoderOutput, make_encoder
-from .rotations import SymmetryBatch, gram_schmidt, symmetric_geodesic
+from .rotations import SymmetryBatch, symmetric_geodesic
 from .vn import VNLinear, VNLinearLeakyReLU
 
 
@@ -166,17 +169,99 @@ class EquivariantHead(nn.Module):
         return self.out(h) + h @ A
 
 
-class PoseHeads(nn.Module):
-    """Separate rotation (2 vectors -> Gram-Schmidt) and translation (1 vector) heads."""
+@dataclass
+class AxisInfo:
+    """Per-sample symmetry layout the rotation head needs (category-level, not ground truth).
 
-    def __init__(self, c_in: int, d_inv: int, hidden: int) -> None:
+    ``primary [B]`` (long): which canonical axis (0 x, 1 y, 2 z) is the object's symmetry axis
+    (its continuous axis, or the axis of its discrete rotations; z when it has none);
+    ``continuous [B]`` (bool): the object is symmetric under every rotation about it;
+    ``discrete [B]`` (bool): it has (only) discrete rotations about it (e.g. 180 degrees).
+    """
+
+    primary: torch.Tensor
+    continuous: torch.Tensor
+    discrete: torch.Tensor
+
+    @staticmethod
+    def default(batch: int) -> AxisInfo:
+        no = torch.zeros(batch, dtype=torch.bool)
+        return AxisInfo(torch.full((batch,), 2, dtype=torch.long), no, no.clone())
+
+    @staticmethod
+    def batch(layouts: list[tuple[int, bool, bool]]) -> AxisInfo:
+        p, c, d = zip(*layouts, strict=True)
+        return AxisInfo(torch.tensor(p, dtype=torch.long), torch.tensor(c, dtype=torch.bool), torch.tensor(d, dtype=torch.bool))
+
+    @staticmethod
+    def from_symmetry(sym) -> tuple[int, bool, bool]:
+        """(primary axis index, continuous, discrete) of a ``geometry.Symmetry``."""
+        if sym.continuous_axis is not None:
+            return int(np.argmax(np.abs(sym.continuous_axis))), True, False
+        for S in sym.discrete:
+            ang = np.arccos(np.clip((np.trace(S) - 1) / 2, -1, 1))
+            if ang > 1e-3:  # the rotation axis: the eigenvector of S for eigenvalue 1
+                w, V = np.linalg.eig(S)
+                axis = np.real(V[:, np.argmin(np.abs(w - 1))])
+                return int(np.argmax(np.abs(axis))), False, True
+        return 2, False, False
+
+
+def symmetric_frame(v1: torch.Tensor, v2: torch.Tensor, u: torch.Tensor, info: AxisInfo, eps: float = 1e-20) -> torch.Tensor:
+    """Rotation ``[B, 3, 3]`` whose ``primary`` column is ``v1`` and whose next column comes from ``u``'s second moment.
+
+    For a shape symmetric about an axis every pooled equivariant *vector* lies on that axis (a
+    symmetry S fixes it), so a second axis from pooled vectors (plain Gram-Schmidt) is noise.
+    The second moment ``mean_n u_n u_n^T`` of per-point vectors ``u [B, N, 3]`` is not so limited:
+    its top eigenvector in the plane normal to ``v1`` gives the second axis up to sign, which is
+    all a 180-degree symmetry leaves to predict; ``v2`` fixes the sign where it can. This eigen
+    step is used for discrete symmetry only. Continuous symmetry (the second axis does not matter;
+    the eigen gradient is undefined for its equal in-plane eigenvalues) and no symmetry (``v2``
+    is informative) use ``v2``'s part orthogonal to ``v1``. Equivariant up to the sign that the
+    symmetry makes irrelevant.
+    """
+    B = v1.shape[0]
+    a = v1 / (v1 * v1).sum(-1, keepdim=True).add(eps).sqrt()
+    P = torch.eye(3, dtype=v1.dtype).expand(B, 3, 3) - a[:, :, None] * a[:, None, :]
+    M = torch.einsum("bni,bnj->bij", u, u) / u.shape[1]
+    Mp = P @ M @ P
+    # placeholder for continuous samples: distinct eigenvalues, no gradient, result unused
+    safe = torch.diag(torch.tensor([1.0, 2.0, 3.0], dtype=v1.dtype)).expand(B, 3, 3)
+    Mp = torch.where(info.discrete[:, None, None], Mp, safe)
+    _, V = torch.linalg.eigh(Mp)
+    e = V[..., -1]
+    sign = torch.sign((e * v2).sum(-1, keepdim=True).detach())
+    e = e * torch.where(sign == 0, torch.ones_like(sign), sign)
+    u2 = (P @ v2[..., None])[..., 0]
+    e_gs = u2 / (u2 * u2).sum(-1, keepdim=True).add(eps).sqrt()
+    e = torch.where(info.discrete[:, None], e, e_gs)
+    third = torch.linalg.cross(a, e)
+    # columns (primary p, next q = p+1, last r = p+2) cyclic, so col_r = col_p x col_q keeps det +1
+    cols = torch.zeros(B, 3, 3, dtype=v1.dtype)
+    p = info.primary
+    idx = torch.arange(B)
+    cols[idx, :, p] = a
+    cols[idx, :, (p + 1) % 3] = e
+    cols[idx, :, (p + 2) % 3] = third
+    return cols
+
+
+class PoseHeads(nn.Module):
+    """Separate rotation (two vectors + a per-point second moment -> frame) and translation (1 vector) heads."""
+
+    def __init__(self, c_in: int, d_inv: int, hidden: int, c_points: int | None = None) -> None:
         super().__init__()
         self.rot = EquivariantHead(c_in, d_inv, 2, hidden)
         self.trans = EquivariantHead(c_in, d_inv, 1, hidden)
+        self.point_vec = VNLinear(c_points or c_in, 1)
 
-    def forward(self, g: torch.Tensor, inv: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, g: torch.Tensor, inv: torch.Tensor, points: torch.Tensor,
+                info: AxisInfo | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """``g [B,3,C]``, ``inv [B,D]``, per-point features ``points [B,N,3,C']`` -> (R_obs_canon, offset)."""
         v = self.rot(g, inv)
-        R = gram_schmidt(v[..., 0], v[..., 1])
+        u = self.point_vec(points)[..., 0]  # [B, N, 3]
+        info = info or AxisInfo.default(g.shape[0])
+        R = symmetric_frame(v[..., 0], v[..., 1], u, info)
         return R, self.trans(g, inv)[..., 0]
 
 
@@ -196,10 +281,10 @@ class BranchB(nn.Module):
                                     cfg.dynamic_graph)
         self.heads = PoseHeads(self.encoder.c_out, self.encoder.d_inv, cfg.head_hidden)
 
-    def forward(self, points_b: torch.Tensor) -> PoseOutput:
+    def forward(self, points_b: torch.Tensor, info: AxisInfo | None = None) -> PoseOutput:
         x, c = _centre(points_b)
         enc: EncoderOutput = self.encoder(x * self.cfg.input_scale)
-        R, off = self.heads(enc.global_, enc.invariant)
+        R, off = self.heads(enc.global_, enc.invariant, enc.points, info)
         return PoseOutput(R, off / self.cfg.input_scale, c)
 
 
@@ -227,14 +312,15 @@ class BranchA(nn.Module):
         self.post = VNLinearLeakyReLU(c, c)
         self.heads = PoseHeads(c, self.encoder.d_inv + d_ctx, cfg.head_hidden)
 
-    def forward(self, points_a: torch.Tensor, points_b_canon: torch.Tensor) -> PoseOutput:
+    def forward(self, points_a: torch.Tensor, points_b_canon: torch.Tensor, info: AxisInfo | None = None) -> PoseOutput:
         s = self.cfg.input_scale
         x, c = _centre(points_a)
         enc_a: EncoderOutput = self.encoder(x * s)
         enc_b: EncoderOutput = self.context(points_b_canon * s)
         scale = 2.0 * torch.sigmoid(self.to_scale(enc_b.invariant))  # [B, C]
-        g = self.post(fuse_channels(enc_a.points, scale)).mean(dim=1)  # [B, 3, C]
-        R, off = self.heads(g, torch.cat([enc_a.invariant, enc_b.invariant], dim=-1))
+        per_point = self.post(fuse_channels(enc_a.points, scale))  # [B, N, 3, C]
+        g = per_point.mean(dim=1)  # [B, 3, C]
+        R, off = self.heads(g, torch.cat([enc_a.invariant, enc_b.invariant], dim=-1), per_point, info)
         return PoseOutput(R, off / s, c)
 
 
@@ -248,16 +334,18 @@ class TwoStepNet(nn.Module):
         self.branch_b = BranchB(cfg)
         self.branch_a = BranchA(cfg)
 
-    def forward(self, points_a: torch.Tensor, points_b: torch.Tensor) -> tuple[PoseOutput, PoseOutput]:
+    def forward(self, points_a: torch.Tensor, points_b: torch.Tensor, info_a: AxisInfo | None = None,
+                info_b: AxisInfo | None = None) -> tuple[PoseOutput, PoseOutput]:
         """Observed clouds ``[B, N, 3]`` each -> ``(pose_a, pose_b)``; A's pose uses B canonicalised by pose_b."""
-        pose_b = self.branch_b(points_b)
-        pose_a = self.branch_a(points_a, canonicalize(points_b, pose_b).detach())
+        pose_b = self.branch_b(points_b, info_b)
+        pose_a = self.branch_a(points_a, canonicalize(points_b, pose_b).detach(), info_a)
         return pose_a, pose_b
 
     @torch.no_grad()
-    def predict(self, points_a: torch.Tensor, points_b: torch.Tensor) -> tuple[PoseOutput, PoseOutput]:
+    def predict(self, points_a: torch.Tensor, points_b: torch.Tensor, info_a: AxisInfo | None = None,
+                info_b: AxisInfo | None = None) -> tuple[PoseOutput, PoseOutput]:
         """As :meth:`forward` without gradients (call ``model.eval()`` first, by the project's rule)."""
-        return self.forward(points_a, points_b)
+        return self.forward(points_a, points_b, info_a, info_b)
 
 
 # ----------------------------------------------------------------------- loss

@@ -67,6 +67,14 @@ class TwoByTwoPolicy(Policy):
         self.path = checkpoint_path(task, checkpoint)
         self.net, self.payload = load_network(self.path)
         self.n_points = int(self.payload["model_config"]["n_points"])
+        layouts = self.payload.get("info", {}).get("layouts", {})
+        if task is not None and task in layouts:
+            self.layout = layouts[task]
+        elif len(layouts) == 1:
+            self.layout = next(iter(layouts.values()))
+        else:
+            raise CheckpointError(f"checkpoint {self.path} has no symmetry layout for task {task!r}; "
+                                  f"it covers: {', '.join(sorted(layouts)) or 'none'}")
 
     def _thin(self, cloud: np.ndarray) -> np.ndarray:
         from ..pointclouds import farthest_point_sample
@@ -78,5 +86,8 @@ class TwoByTwoPolicy(Policy):
 
         pa = torch.as_tensor(self._thin(cloud_a)[None], dtype=torch.float32)
         pb = torch.as_tensor(self._thin(cloud_b)[None], dtype=torch.float32)
-        pose_a, pose_b = self.net.predict(pa, pb)
+        from ..learning.twostep import AxisInfo
+
+        info_a, info_b = (AxisInfo.batch([tuple(self.layout[o])]) for o in ("a", "b"))
+        pose_a, pose_b = self.net.predict(pa, pb, info_a, info_b)
         return PosePrediction(m_a=pose_a.to_matrix()[0], m_b=pose_b.to_matrix()[0])
