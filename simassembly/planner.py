@@ -247,24 +247,17 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
         q_pre = ik.solve(T_pre, q_start)
         if q_pre is None:
             continue
-        approach = ik.solve_line(T_pre, T_grasp, q_pre)
-        if approach is None:
+        # straight TCP lines, each seeded from the end of the previous one
+        waypoints = [T_pre, T_grasp, T_lift, T_carry, T_pre_ins, T_place, T_retreat]
+        lines: list[np.ndarray] = []
+        for T0, T1 in zip(waypoints[:-1], waypoints[1:], strict=True):
+            line = ik.solve_line(T0, T1, lines[-1][-1] if lines else q_pre)
+            if line is None:
+                break
+            lines.append(line)
+        if len(lines) < len(waypoints) - 1:
             continue
-        lift = ik.solve_line(T_grasp, T_lift, approach[-1])
-        if lift is None:
-            continue
-        transit = ik.solve_line(T_lift, T_carry, lift[-1])
-        if transit is None:
-            continue
-        descend = ik.solve_line(T_carry, T_pre_ins, transit[-1])
-        if descend is None:
-            continue
-        insert = ik.solve_line(T_pre_ins, T_place, descend[-1])
-        if insert is None:
-            continue
-        retreat = ik.solve_line(T_place, T_retreat, insert[-1])
-        if retreat is None:
-            continue
+        approach, lift, transit, descend, insert, retreat = lines
         g_open = robot.ctrl_for_opening(min(width + cfg.grasp_open_margin, 0.085))
         # release only a little wider than A: the 2F-85's pads swing back along the approach axis as they
         # open, and a wide opening drags a seated part out with them
