@@ -27,6 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--task", default="bread")
     p.add_argument("--trials", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=0, help="also time the trials with this many worker processes")
     a = p.parse_args(argv)
     task = get_task(a.task)
     policy = make_policy("oracle")
@@ -59,6 +60,15 @@ def main(argv: list[str] | None = None) -> int:
     step = statistics.median(ts)
     print(f"raw mj_step: {step * 1e6:.1f} us/step -> {scene.model.opt.timestep / step:.0f}x real time")
     print(f"total wall time of {a.trials} trials: {total:.1f} s")
+    if a.workers > 1:
+        from .run import TrialJob, execute_jobs
+
+        jobs = [TrialJob(task.name, "oracle", a.seed + i) for i in range(a.trials)]
+        t = time.perf_counter()
+        execute_jobs(jobs, a.workers, lambda job, r: None)
+        par = time.perf_counter() - t
+        print(f"with --workers {a.workers}: {par:.1f} s (speed-up {total / par:.2f}x over the serial run above, "
+              f"process start-up included)")
     return 0
 
 
