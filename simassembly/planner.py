@@ -25,7 +25,7 @@ import numpy as np
 
 from . import robot
 from .errors import PlanningError
-from .geometry import make_pose, rot_z, rotation_angle
+from .geometry import axis_angle_to_matrix, make_pose, rot_z, rotation_angle
 from .pairs.base import ObjectPair
 from .tasks import TaskSpec
 
@@ -50,7 +50,8 @@ class PlannerConfig:
     close_time: float = 0.8  # [s]
     release_time: float = 0.6  # [s]
     min_down_cos: float = 0.5  # pick approach within 60 deg of straight down
-    symmetry_samples: int = 8  # samples about a continuous symmetry axis
+    symmetry_samples: int = 16  # samples about a continuous symmetry axis
+    max_candidates: int = 16  # grasp candidates tried, best first
     ik_pos_tol: float = 5e-4
     ik_rot_tol: float = 5e-3
     ik_max_iters: int = 400
@@ -159,6 +160,16 @@ class IKSolver:
         d = self.configuration.data
         return min((mujoco.mj_geomDistance(self.model, d, g1, g2, 0.1, None) for g1, g2 in self.pairs), default=1.0)
 
+    def joint_path(self, q_start: np.ndarray, q_end: np.ndarray, min_tcp_z: float, n: int = 24) -> np.ndarray | None:
+        """Straight joint-space path, or None if the TCP dips below ``min_tcp_z`` [m] or the gripper meets table/wall."""
+        site = self.model.site(robot.TCP_SITE).id
+        qs = np.linspace(q_start, q_end, n)
+        for q in qs[1:-1]:
+            self.configuration.update(self.full_q(q))
+            if self.configuration.data.site_xpos[site][2] < min_tcp_z or self.clearance() < 0.0:
+                return None
+        return qs
+
     def solve_line(self, T_start: np.ndarray, T_end: np.ndarray, q_start: np.ndarray) -> np.ndarray | None:
         """Joint waypoints along the straight TCP line (positions linear, rotations slerp)."""
         dist = float(np.linalg.norm(T_end[:3, 3] - T_start[:3, 3]))
@@ -183,6 +194,29 @@ def grasp_candidates(pair: ObjectPair, n_samples: int) -> list[tuple[np.ndarray,
             base = make_pose(S) @ grasp.T_a_tcp
             out.append((base, grasp.width))
             out.append((base @ flip, grasp.width))
+    return out
+
+
+def _most_downward(pair: ObjectPair, T_world_a: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """With a continuous symmetry, each grasp turned about the axis so its approach points straight down.
+
+    Sampled turns miss it by up to half a step, and a learned pose's phase about the axis is
+    arbitrary. Approach after turning by t about a: ``z_par + cos t z_perp + sin t (a x z_perp)``.
+    """
+    a = pair.symmetry_a.continuous_axis
+    if a is None:
+        return []
+    a = np.asarray(a, float)
+    R = T_world_a[:3, :3]
+    down = np.array([0.0, 0.0, -1.0])
+    out = []
+    for grasp in pair.grasps:
+        z = grasp.T_a_tcp[:3, 2]
+        z_perp = z - (a @ z) * a
+        A, B = float((R @ z_perp) @ down), float((R @ np.cross(a, z_perp)) @ down)
+        S = make_pose(axis_angle_to_matrix(a, math.atan2(B, A)))
+        out.append((S @ grasp.T_a_tcp, grasp.width))
+        out.append((S @ grasp.T_a_tcp @ make_pose(rot_z(math.pi)), grasp.width))
     return out
 
 
@@ -221,20 +255,24 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
     verts_b = np.asarray(pair.b.mesh.vertices) @ T_world_b_est[:3, :3].T + T_world_b_est[:3, 3]
     obstacle_top = float(verts_b[:, 2].max()) if task.mount == "table" else 0.0
     cands = []
-    for T_a_tcp, width in grasp_candidates(pair, cfg.symmetry_samples):
+    for T_a_tcp, width in grasp_candidates(pair, cfg.symmetry_samples) + _most_downward(pair, T_world_a_est):
         T_grasp = T_world_a_est @ T_a_tcp
         if T_grasp[:3, 2] @ down < cfg.min_down_cos:
             continue
         T_place = T_world_b_est @ T_a_tcp
-        # prefer small wrist turns between pick and place, then a vertical pick
+        # prefer small wrist turns between pick and place, a vertical pick, and a place approached
+        # from the robot's side (the approach axis pointing away from the base, as an arm reaches)
         turn = float(np.arccos(np.clip(T_grasp[:3, 0] @ T_place[:3, 0], -1, 1)))
-        cands.append((turn - 0.5 * float(T_grasp[:3, 2] @ down), T_a_tcp, width, T_grasp, T_place))
+        radial = np.array([T_place[0, 3], T_place[1, 3], 0.0])
+        outward = float(T_place[:3, 2] @ radial / max(np.linalg.norm(radial), 1e-9))
+        cost = turn - 2.0 * float(T_grasp[:3, 2] @ down) - 1.0 * outward
+        cands.append((cost, T_a_tcp, width, T_grasp, T_place))
     if not cands:
         raise PlanningError("unreachable", "no grasp approaches A from above at its estimated pose")
     cands.sort(key=lambda c: c[0])
 
     tried = 0
-    for _, T_a_tcp, width, T_grasp, T_place in cands[:12]:
+    for _, T_a_tcp, width, T_grasp, T_place in cands[: cfg.max_candidates]:
         tried += 1
         reach = float(np.linalg.norm(verts_a - T_a_tcp[:3, 3], axis=1).max())  # A's farthest point from the TCP [m]
         T_pre = _offset(T_grasp, -cfg.pre_grasp_distance * T_grasp[:3, 2])
@@ -252,6 +290,12 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
         lines: list[np.ndarray] = []
         for T0, T1 in zip(waypoints[:-1], waypoints[1:], strict=True):
             line = ik.solve_line(T0, T1, lines[-1][-1] if lines else q_pre)
+            if line is None and T0 is T_lift:
+                # the carry may turn A by 90 deg on the way; if the straight TCP line meets a wrist
+                # singularity, go in joint space instead, kept high enough that A still clears B
+                q_carry = ik.solve(T_carry, lines[-1][-1])
+                if q_carry is not None:
+                    line = ik.joint_path(lines[-1][-1], q_carry, z_carry - cfg.carry_clearance)
             if line is None:
                 break
             lines.append(line)
