@@ -35,7 +35,7 @@ from .trial import TrialResult
 
 DEFAULT_BASELINE = Path(__file__).resolve().parent / "baselines" / "success.json"
 _TOP_KEYS = ("tolerance", "comment")
-_POLICY_KEYS = ("options",)
+_POLICY_KEYS = ("options", "comment")
 _OPTION_KEYS = ("pose_noise",)
 
 

@@ -262,8 +262,10 @@ moved to canonical by B's pose), trained by `python -m simassembly.train --task 
 - Network: encoder `{m['encoder']}`, kNN {tuple(m['k'])}, dynamic graph {m['dynamic_graph']}, {m['channels']}
   vector channels x {m['n_layers']} layers, {m['feat_channels']} output channels; {m['n_points']} points per cloud;
   {n_params:,} parameters; weights stored as float16.
-- Equivariant by construction: VN layers, rotation head = two VN vectors -> Gram-Schmidt, translation =
-  one VN vector (offset of the canonical origin from the centroid); Branch A scales each of A's vector
+- Equivariant by construction: VN layers; rotation head = one VN vector on the object's symmetry axis,
+  the second axis from the top eigenvector of a per-point second moment (discrete symmetry) or
+  Gram-Schmidt (continuous/none); translation = one VN vector (offset of the canonical origin from the
+  centroid); the symmetry layout is category-level and stored in the checkpoint; Branch A scales each of A's vector
   channels by one invariant scalar of B (the released code's per-xyz scaling breaks equivariance).
 - Loss: {m['lambda_trans']:g} x L1(offset [m]) + {m['lambda_rot']:g} x geodesic [rad], minimised over symmetry.
   Adam lr {cfg.lr:g} with cosine decay over the time budget, batch {cfg.batch}, fresh random rotation
