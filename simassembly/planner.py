@@ -254,22 +254,27 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
     verts_a = np.asarray(pair.a.mesh.vertices)
     verts_b = np.asarray(pair.b.mesh.vertices) @ T_world_b_est[:3, :3].T + T_world_b_est[:3, 3]
     obstacle_top = float(verts_b[:, 2].max()) if task.mount == "table" else 0.0
+    # A symmetric under S is the same object in frame T_world_a @ S: the pick uses one frame, the place
+    # may use any other, so place orientations are sampled over A's symmetry independently of the pick
+    place_turns = [make_pose(S) for S in pair.symmetry_a.elements(cfg.symmetry_samples)]
     cands = []
     for T_a_tcp, width in grasp_candidates(pair, cfg.symmetry_samples) + _most_downward(pair, T_world_a_est):
         T_grasp = T_world_a_est @ T_a_tcp
-        if T_grasp[:3, 2] @ down < cfg.min_down_cos:
+        pick_down = float(T_grasp[:3, 2] @ down)
+        if pick_down < cfg.min_down_cos:
             continue
-        T_place = T_world_b_est @ T_a_tcp
-        # prefer small wrist turns between pick and place, a vertical pick, and a place approached
-        # from the robot's side (the approach axis pointing away from the base, as an arm reaches)
-        turn = float(np.arccos(np.clip(T_grasp[:3, 0] @ T_place[:3, 0], -1, 1)))
-        radial = np.array([T_place[0, 3], T_place[1, 3], 0.0])
-        outward = float(T_place[:3, 2] @ radial / max(np.linalg.norm(radial), 1e-9))
-        cost = turn - 2.0 * float(T_grasp[:3, 2] @ down) - 1.0 * outward
-        cands.append((cost, T_a_tcp, width, T_grasp, T_place))
+        for S in place_turns:
+            T_place = T_world_b_est @ S @ T_a_tcp
+            # prefer small wrist turns between pick and place, a vertical pick, and a place approached
+            # from the robot's side (the approach axis pointing away from the base, as an arm reaches)
+            turn = float(np.arccos(np.clip(T_grasp[:3, 0] @ T_place[:3, 0], -1, 1)))
+            radial = np.array([T_place[0, 3], T_place[1, 3], 0.0])
+            outward = float(T_place[:3, 2] @ radial / max(np.linalg.norm(radial), 1e-9))
+            cost = turn - 2.0 * pick_down - 1.0 * outward
+            cands.append((cost, T_a_tcp, width, T_grasp, T_place))
     if not cands:
         raise PlanningError("unreachable", "no grasp approaches A from above at its estimated pose")
-    cands.sort(key=lambda c: c[0])
+    cands.sort(key=lambda c: c[0])  # stable: equal costs keep their generation order
 
     tried = 0
     for _, T_a_tcp, width, T_grasp, T_place in cands[: cfg.max_candidates]:
