@@ -59,10 +59,10 @@ def test_gate_passes_then_fails_an_unmet_baseline(tmp_path, capsys):
 
 
 def test_broken_grasp_fails_the_gate(tmp_path, monkeypatch, capsys):
-    """The TCP 3 cm off along the jaws' closing line: the oracle gate must notice (in-process, 1 worker)."""
-    real = planner.grasp_candidates
-    monkeypatch.setattr(planner, "grasp_candidates",
-                        lambda pair, n: [(T @ make_pose(translation=[0.0, 0.03, 0.0]), w) for T, w in real(pair, n)])
+    """A TCP calibrated 3 cm off along the jaws' closing line: the oracle gate must notice (in-process, 1 worker)."""
+    real = planner.IKSolver.solve
+    offset = make_pose(translation=[0.0, 0.03, 0.0])
+    monkeypatch.setattr(planner.IKSolver, "solve", lambda self, T, q: real(self, T @ offset, q))
     path = _baseline(tmp_path, {"tolerance": 1, "oracle": {"cup": {"seed": 0, "trials": 2, "successes": 2}}})
     assert regress_main(["--baseline", path, "--workers", "1"]) == 1
     assert "missed_grasp" in capsys.readouterr().out
