@@ -297,6 +297,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--data", type=Path, default=DEFAULT_DIR)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     p.add_argument("--single-scale", action="store_true", help="ablation: one kNN scale (k=16)")
+    p.add_argument("--a-translation", default="equivariant", choices=("equivariant", "canonical"),
+                   help="Branch A's translation head [equivariant]")
     a = p.parse_args(argv)
     tasks = tuple(t.strip() for t in a.task.split(",") if t.strip())
     try:
@@ -305,6 +307,7 @@ def main(argv: list[str] | None = None) -> int:
         model = TrainConfig.__dataclass_fields__["model"].default_factory()
         if a.single_scale:
             model = model.single_scale(16)
+        model = dataclasses.replace(model, a_translation=a.a_translation)
         cfg = TrainConfig(tasks=tasks, name=a.name or "_".join(tasks), minutes=a.minutes, max_steps=a.max_steps,
                           batch=a.batch, lr=a.lr, threads=a.threads, model=model)
         info = train(cfg, a.data, a.out)

@@ -196,8 +196,11 @@ def test_branch_b_equivariant_and_translation_free(gen):
     assert _rel(p_sh.R_obs_canon, p.R_obs_canon) < 1e-9 and _rel(p_sh.offset, p.offset) < 1e-9
 
 
-def test_branch_a_equivariant_in_a_only(gen):
-    net = _perturb(BranchA(TwoStepConfig.tiny()).double(), gen)
+@pytest.mark.parametrize("a_translation", ["equivariant", "canonical"])
+def test_branch_a_equivariant_in_a_only(gen, a_translation):
+    from dataclasses import replace
+
+    net = _perturb(BranchA(replace(TwoStepConfig.tiny(), a_translation=a_translation)).double(), gen)
     a, b_canon = _cloud(gen, scale=(0.03, 0.02, 0.01)), _cloud(gen) + torch.tensor([0, 0, 0.05], dtype=D)
     Q = rot.random_rotation(2, generator=gen, dtype=D)
     p, p_rot = net(a, b_canon), net(_rotate(a, Q) + 0.7, b_canon)

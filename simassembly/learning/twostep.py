@@ -74,6 +74,10 @@ class TwoStepConfig:
     input_scale: float = 10.0
     lambda_rot: float = 1.0
     lambda_trans: float = 10.0
+    # Branch A's translation: "equivariant" (an offset vector from the VN head) or "canonical" (A's centroid
+    # in canonical coordinates from an MLP on A's invariants and a plain encoding of canonical B, rotated
+    # into the observed frame by A's predicted rotation: where A goes is a fact of B's canonical geometry)
+    a_translation: str = "equivariant"
 
     @staticmethod
     def tiny() -> TwoStepConfig:
@@ -311,6 +315,14 @@ class BranchA(nn.Module):
         nn.init.zeros_(self.to_scale[-1].bias)
         self.post = VNLinearLeakyReLU(c, c)
         self.heads = PoseHeads(c, self.encoder.d_inv + d_ctx, cfg.head_hidden)
+        if cfg.a_translation not in ("equivariant", "canonical"):
+            raise ValueError(f"a_translation {cfg.a_translation!r}; valid: canonical, equivariant")
+        if cfg.a_translation == "canonical":
+            h = cfg.head_hidden
+            # B is already canonical, so a plain point MLP + max pool on it keeps A's equivariance intact
+            self.b_points = nn.Sequential(nn.Linear(3, h), nn.ReLU(), nn.Linear(h, h), nn.ReLU(), nn.Linear(h, 2 * h))
+            self.t_canon = nn.Sequential(nn.LayerNorm(2 * h + self.encoder.d_inv + d_ctx), nn.Linear(2 * h + self.encoder.d_inv + d_ctx, h),
+                                         nn.ReLU(), nn.Linear(h, h), nn.ReLU(), nn.Linear(h, 3))
 
     def forward(self, points_a: torch.Tensor, points_b_canon: torch.Tensor, info: AxisInfo | None = None) -> PoseOutput:
         s = self.cfg.input_scale
@@ -320,7 +332,12 @@ class BranchA(nn.Module):
         scale = 2.0 * torch.sigmoid(self.to_scale(enc_b.invariant))  # [B, C]
         per_point = self.post(fuse_channels(enc_a.points, scale))  # [B, N, 3, C]
         g = per_point.mean(dim=1)  # [B, 3, C]
-        R, off = self.heads(g, torch.cat([enc_a.invariant, enc_b.invariant], dim=-1), per_point, info)
+        inv = torch.cat([enc_a.invariant, enc_b.invariant], dim=-1)
+        R, off = self.heads(g, inv, per_point, info)
+        if self.cfg.a_translation == "canonical":
+            b_feat = self.b_points(points_b_canon * s).max(dim=1).values
+            t_canon = self.t_canon(torch.cat([b_feat, inv], dim=-1))  # A's centroid, canonical frame, scaled units
+            off = -(R @ t_canon[..., None])[..., 0]  # canonical origin minus centroid, observed frame
         return PoseOutput(R, off / s, c)
 
 
