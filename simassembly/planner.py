@@ -89,12 +89,9 @@ class Plan:
 def _ik_model(mount: str, wall_x: float) -> mujoco.MjModel:
     """Robot + table (+ wall) only: the objects are not obstacles for IK."""
     from .scene import add_arena
-    from .tasks import InitialPoseSpec, TaskSpec
 
     spec = robot.robot_spec()
-    fake = TaskSpec(name="ik", description="", generator="", mount=mount, shape_ranges={}, train_seeds=range(1),
-                    test_seeds=range(1, 2), initial_pose=InitialPoseSpec(wall_x=wall_x))
-    add_arena(spec, fake)
+    add_arena(spec, mount, wall_x)
     return spec.compile()
 
 

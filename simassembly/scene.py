@@ -148,8 +148,11 @@ def _add_part_geoms(spec: mujoco.MjSpec, body: mujoco.MjsBody, part: Part, prefi
             g.density = 0.0
 
 
-def add_arena(spec: mujoco.MjSpec, task: TaskSpec) -> None:
-    """Table, wall (wall mount), lights, fixed depth cameras. Shared by scenes and the IK model."""
+def add_arena(spec: mujoco.MjSpec, mount: str, wall_x: float) -> None:
+    """Table, wall (``mount == "wall"``, plane x = ``wall_x`` [m]), lights, fixed depth cameras.
+
+    Shared by scenes and the IK model, so it takes only what it uses.
+    """
     wb = spec.worldbody
     spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
                      rgb1=[0.55, 0.5, 0.45], rgb2=[0.5, 0.45, 0.4], width=256, height=256)
@@ -161,8 +164,8 @@ def add_arena(spec: mujoco.MjSpec, task: TaskSpec) -> None:
     wb.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx, hy, 0.025],
                 pos=[0.5 * (TABLE_X[0] + TABLE_X[1]), 0.0, TABLE_TOP_Z - 0.025], material="table_mat",
                 friction=[0.8, 0.005, 0.0001])
-    if task.mount == "wall":
-        wx = task.initial_pose.wall_x
+    if mount == "wall":
+        wx = wall_x
         wb.add_geom(name="wall", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5 * WALL_THICKNESS, hy, 0.5 * WALL_HEIGHT],
                     pos=[wx + 0.5 * WALL_THICKNESS, 0.0, 0.5 * WALL_HEIGHT], rgba=[0.85, 0.85, 0.8, 1])
     wb.add_light(name="key", pos=[0.4, -0.4, 1.6], dir=[0, 0.3, -1], diffuse=[0.7, 0.7, 0.7], castshadow=False)
@@ -170,7 +173,7 @@ def add_arena(spec: mujoco.MjSpec, task: TaskSpec) -> None:
     # Fixed depth cameras around the workspace (x 0.35..0.65, y -0.3..0.3); they look at (0.5, 0, 0.08).
     target = np.array([0.5, 0.0, 0.08])
     for name, pos in zip(CAMERAS, ([0.35, -0.75, 0.75], [0.35, 0.75, 0.75], [1.25, 0.0, 0.7]), strict=True):
-        if task.mount == "wall" and name == "cam_front":
+        if mount == "wall" and name == "cam_front":
             pos = [0.55, 0.0, 1.15]  # from above: the wall blocks the front view
         wb.add_camera(name=name, pos=pos, quat=matrix_to_quat_wxyz(_look_at(np.array(pos, float), target)).tolist(), fovy=55)
 
@@ -196,7 +199,7 @@ def build_scene(task: TaskSpec, pair: ObjectPair, rng: np.random.Generator, sett
     spec = robot.robot_spec()
     for key in list(spec.keys):  # the robot's keyframe does not cover the objects' joints
         spec.delete(key)
-    add_arena(spec, task)
+    add_arena(spec, task.mount, task.initial_pose.wall_x)
     if task.physics.noslip_iterations:
         spec.option.noslip_iterations = task.physics.noslip_iterations
     # Resting objects sleep until something touches them: the pair spends most of a trial at rest,

@@ -108,9 +108,8 @@ def scan_rng(seed: int) -> np.random.Generator:
 def predict(setup: TrialSetup, policy: Policy) -> PosePrediction:
     """Scan + predict: only the oracles are handed the truth; every other policy gets the camera clouds alone."""
     t1 = time.perf_counter()
+    policy.reseed(setup.seed)
     if policy.uses_ground_truth:
-        if hasattr(policy, "reseed"):
-            policy.reseed(setup.seed)
         policy.observe_ground_truth(ground_truth(setup.scene))
         cloud_a = cloud_b = np.zeros((0, 3))
     else:

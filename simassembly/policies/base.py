@@ -55,5 +55,9 @@ class Policy(abc.ABC):
     def predict(self, cloud_a: np.ndarray, cloud_b: np.ndarray) -> PosePrediction:
         """Poses taking each observed cloud to canonical."""
 
+    def reseed(self, seed: int) -> None:
+        """Called with the trial seed before each trial; policies with their own randomness reseed here."""
+        return None  # deterministic policies need nothing
+
     def observe_ground_truth(self, truth: GroundTruth) -> None:  # pragma: no cover - oracle only
         raise TypeError(f"policy {self.name!r} does not take ground truth")
