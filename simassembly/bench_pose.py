@@ -34,7 +34,12 @@ def _symmetries(data: dict[str, np.ndarray], obj: str) -> list[Symmetry]:
     return out
 
 
-def benchmark(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, checkpoint: str | None = None) -> str:
+METRICS = ("rmse_t", "mae_t", "rmse_r_deg", "median_geodesic_deg", "chamfer")
+KINDS = {"full": "full surface clouds", "cam": "camera clouds"}
+
+
+def test_data(task_name: str, n_shapes: int, data_dir: Path) -> dict[str, np.ndarray]:
+    """The first ``n_shapes`` test-split shapes of ``<data>/<task>_test.npz`` (built when missing or short)."""
     task = get_task(task_name)
     path = dataset_path(data_dir, task.name, "test")
     data = load_dataset(path) if path.exists() else None
@@ -42,14 +47,21 @@ def benchmark(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, c
         data = build_dataset(task, "test", n_shapes)
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(path, **data)
-    data = {k: v[:n_shapes] for k, v in data.items()}
+    return {k: v[:n_shapes] for k, v in data.items()}
+
+
+def measure(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, checkpoint: str | None = None) -> dict:
+    """Pose errors of a learned policy on test shapes: ``{"full"|"cam": {"a"|"b"|"mean": {metric: value}}}``
+    (metrics :data:`METRICS`, [m], [deg], [m^2]) plus ``latency_ms`` (median, max) and ``shapes``."""
+    task = get_task(task_name)
+    data = test_data(task.name, n_shapes, data_dir)
     policy = make_policy(policy_name, task=task.name, checkpoint=checkpoint)
     if policy.uses_ground_truth:
         raise SimAssemblyError(f"policy {policy_name!r} reads ground truth; the pose benchmark is for learned policies")
     syms = {o: _symmetries(data, o) for o in ("a", "b")}
-    lines = [f"## Pose benchmark: task {task.name}, policy {policy_name}, {len(data['shape_seed'])} test shapes", ""]
+    out: dict = {"shapes": int(len(data["shape_seed"]))}
     latencies = []
-    for kind in ("full", "cam"):
+    for kind in KINDS:
         preds = {"a": [], "b": []}
         for i in range(len(data["shape_seed"])):
             t0 = time.perf_counter()
@@ -57,22 +69,36 @@ def benchmark(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, c
             latencies.append(time.perf_counter() - t0)
             preds["a"].append(p.m_a)
             preds["b"].append(p.m_b)
-        errs = {o: pose_errors(np.array(preds[o]), data[f"{kind}_m_{o}"], data[f"{kind}_cloud_{o}"].astype(np.float64), syms[o])
-                for o in ("a", "b")}
-        lines += [f"### {'full surface clouds' if kind == 'full' else 'camera clouds'}", "",
+        rows = {}
+        for o in ("a", "b"):
+            e = pose_errors(np.array(preds[o]), data[f"{kind}_m_{o}"], data[f"{kind}_cloud_{o}"].astype(np.float64), syms[o])
+            rows[o] = dict(zip(METRICS, (float(e.rmse_t.mean()), float(e.mae_t.mean()), float(e.rmse_r_deg.mean()),
+                                         float(np.median(e.geodesic_deg)), float(e.chamfer.mean())), strict=True))
+        rows["mean"] = {m: (rows["a"][m] + rows["b"][m]) / 2 for m in METRICS}
+        out[kind] = rows
+    out["latency_ms"] = {"median": 1000 * statistics.median(latencies), "max": 1000 * max(latencies), "n": len(latencies)}
+    return out
+
+
+def format_benchmark(task_name: str, policy_name: str, res: dict) -> str:
+    lines = [f"## Pose benchmark: task {task_name}, policy {policy_name}, {res['shapes']} test shapes", ""]
+    for kind, title in KINDS.items():
+        lines += [f"### {title}", "",
                   "| object | RMSE(T) [m] | MAE(T) [m] | RMSE(R) [deg] | median geodesic [deg] | Chamfer [m^2] |",
                   "|---|---|---|---|---|---|"]
-        rows = []
-        for o, label in (("a", "A"), ("b", "B")):
-            e = errs[o]
-            row = [e.rmse_t.mean(), e.mae_t.mean(), e.rmse_r_deg.mean(), float(np.median(e.geodesic_deg)), e.chamfer.mean()]
-            rows.append(row)
-            lines.append(f"| {label} | {row[0]:.4f} | {row[1]:.4f} | {row[2]:.2f} | {row[3]:.2f} | {row[4]:.2e} |")
-        mean = np.mean(rows, axis=0)
-        lines += [f"| mean | {mean[0]:.4f} | {mean[1]:.4f} | {mean[2]:.2f} | {mean[3]:.2f} | {mean[4]:.2e} |", ""]
-    lines.append(f"inference: median {1000 * statistics.median(latencies):.0f} ms per pair "
-                 f"(max {1000 * max(latencies):.0f} ms), {len(latencies)} pairs")
+        for o, label in (("a", "A"), ("b", "B"), ("mean", "mean")):
+            r = res[kind][o]
+            lines.append(f"| {label} | {r['rmse_t']:.4f} | {r['mae_t']:.4f} | {r['rmse_r_deg']:.2f} | "
+                         f"{r['median_geodesic_deg']:.2f} | {r['chamfer']:.2e} |")
+        lines.append("")
+    lat = res["latency_ms"]
+    lines.append(f"inference: median {lat['median']:.0f} ms per pair (max {lat['max']:.0f} ms), {lat['n']} pairs")
     return "\n".join(lines)
+
+
+def benchmark(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, checkpoint: str | None = None) -> str:
+    """The markdown tables of :func:`measure`."""
+    return format_benchmark(get_task(task_name).name, policy_name, measure(task_name, policy_name, n_shapes, data_dir, checkpoint))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -35,8 +35,10 @@ import torch
 from .dataset import DEFAULT_DIR, dataset_path, load_dataset
 from .errors import ConfigError, SimAssemblyError
 from .geometry import Symmetry, make_pose, random_rotation
+from .learning.models import arch_of, build_network
 from .learning.rotations import SymmetryBatch
-from .learning.twostep import AxisInfo, TwoStepConfig, TwoStepNet, pose_loss, targets_from_matrix
+from .learning.se3assembly import SE3AssemblyConfig
+from .learning.twostep import AxisInfo, TwoStepConfig, pose_loss, targets_from_matrix
 from .tasks import get_task
 
 DEFAULT_OUT = Path("policies/twobytwo")
@@ -55,8 +57,15 @@ class TrainConfig:
     save_every: int = 100
     seed: int = 0
     threads: int = 2
+    # a fixed step budget (the LR schedule runs over it; ``minutes`` is then only a cap): equal budgets
+    # across architectures whatever else the machine is doing
+    steps: int | None = None
     # 256 points: the kNN graph is quadratic in N; 512 points cost 5x per step on these CPUs
-    model: TwoStepConfig = dataclasses.field(default_factory=lambda: TwoStepConfig(n_points=256))
+    model: TwoStepConfig | SE3AssemblyConfig = dataclasses.field(default_factory=lambda: TwoStepConfig(n_points=256))
+
+    @property
+    def arch(self) -> str:
+        return arch_of(self.model)
 
 
 class PairSamples:
@@ -126,15 +135,14 @@ def make_batch(s: PairSamples, idx: np.ndarray, n_points: int, rng: np.random.Ge
                 info_b=layout_info(s.arrays["layout_b"][idx]))
 
 
-def losses(net: TwoStepNet, batch: dict, cfg: TwoStepConfig):
-    pb = net.branch_b(batch["pts_b"], batch["info_b"])
-    pa = net.branch_a(batch["pts_a"], batch["canon_b"], batch["info_a"])
+def losses(net, batch: dict, cfg: TwoStepConfig | SE3AssemblyConfig):
+    pa, pb = net.training_poses(batch)
     lb = pose_loss(pb, batch["Rb"], batch["ob"], batch["sym_b"], cfg.lambda_rot, cfg.lambda_trans)
     la = pose_loss(pa, batch["Ra"], batch["oa"], batch["sym_a"], cfg.lambda_rot, cfg.lambda_trans)
     return la, lb
 
 
-def evaluate(net: TwoStepNet, val: PairSamples, cfg: TwoStepConfig, rng: np.random.Generator, batch: int = 16) -> dict:
+def evaluate(net, val: PairSamples, cfg: TwoStepConfig, rng: np.random.Generator, batch: int = 16) -> dict:
     """Mean errors on held-out shapes, Branch A fed B's *ground-truth* canonical cloud (its training condition)."""
     net.eval()
     sums = {"rot_a_deg": 0.0, "trans_a_mm": 0.0, "rot_b_deg": 0.0, "trans_b_mm": 0.0}
@@ -151,8 +159,8 @@ def evaluate(net: TwoStepNet, val: PairSamples, cfg: TwoStepConfig, rng: np.rand
     return {k: v / max(val.n, 1) for k, v in sums.items()}
 
 
-def save_policy(path: Path, net: TwoStepNet, cfg: TrainConfig, info: dict) -> None:
-    payload = {"format": "simassembly-twobytwo-v1", "model_config": dataclasses.asdict(cfg.model),
+def save_policy(path: Path, net, cfg: TrainConfig, info: dict) -> None:
+    payload = {"format": "simassembly-twobytwo-v1", "arch": cfg.arch, "model_config": dataclasses.asdict(cfg.model),
                "train_config": {k: v for k, v in dataclasses.asdict(cfg).items() if k != "model"},
                "state_dict": {k: v.half() if v.is_floating_point() else v for k, v in net.state_dict().items()},
                "info": info}
@@ -184,7 +192,7 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
         offset += 2 * n
     train_set, val_set = full.subset(np.array(train_idx)), full.subset(np.array(val_idx))
 
-    net = TwoStepNet(cfg.model)
+    net = build_network(cfg.arch, cfg.model)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     out_dir.mkdir(parents=True, exist_ok=True)
     ckpt = out_dir / f"{cfg.name}.ckpt.pt"
@@ -197,19 +205,22 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
         step, elapsed, history = state["step"], state["elapsed"], state["history"]
         rng.bit_generator.state = state["rng"]
         print(f"resumed {ckpt} at step {step} ({elapsed / 60:.1f} min)", file=sys.stderr)
-    sched_total = cfg.max_steps
+    sched_total = cfg.steps or cfg.max_steps
 
     from tqdm import tqdm
 
-    bar = tqdm(total=int(cfg.minutes * 60), initial=int(elapsed), unit="s", desc=f"train {cfg.name}", file=sys.stderr)
+    by_steps = cfg.steps is not None  # the bar counts what the budget counts
+    bar = tqdm(total=cfg.steps if by_steps else int(cfg.minutes * 60), initial=step if by_steps else int(elapsed),
+               unit="step" if by_steps else "s", desc=f"train {cfg.name}", file=sys.stderr)
     t_last = time.perf_counter()
     run_a = run_b = None
     while step < sched_total and elapsed < cfg.minutes * 60:
         idx = rng.choice(train_set.n, cfg.batch, replace=False)
         batch = make_batch(train_set, idx, cfg.model.n_points, rng)
-        # cosine decay over the time budget (the budget, not a step count, is what is fixed)
+        # cosine decay over the budget that is fixed: the step count if given, else the time
+        progress = step / cfg.steps if cfg.steps else elapsed / (cfg.minutes * 60)
         for g in opt.param_groups:
-            g["lr"] = cfg.lr * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(elapsed / (cfg.minutes * 60), 1.0))))
+            g["lr"] = cfg.lr * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(progress, 1.0))))
         la, lb = losses(net, batch, cfg.model)
         opt.zero_grad()
         (la.total + lb.total).backward()
@@ -221,7 +232,7 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
         run_b = fb if run_b is None else 0.98 * run_b + 0.02 * fb
         now = time.perf_counter()
         elapsed += now - t_last
-        bar.update(int(elapsed) - bar.n)
+        bar.update((step if by_steps else int(elapsed)) - bar.n)
         t_last = now
         if step % 20 == 0:
             bar.set_postfix_str(f"step {step} loss A {run_a:.3f} B {run_b:.3f} "
@@ -245,34 +256,70 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
     return info
 
 
+def train_command(cfg: TrainConfig, out_dir: Path | None = None) -> str:
+    """The ``python -m simassembly.train`` command line that trains ``cfg``."""
+    m = cfg.model
+    parts = ["python -m simassembly.train", f"--task {','.join(cfg.tasks)}", f"--name {cfg.name}"]
+    if cfg.arch != "twostep":
+        parts.append(f"--arch {cfg.arch}")
+    else:
+        if m.encoder != "vn_dgcnn":
+            parts.append(f"--encoder {m.encoder}")
+        if tuple(m.k) == (16,):
+            parts.append("--single-scale")
+        if m.joint:
+            parts.append("--joint")
+        if m.a_translation != "equivariant":
+            parts.append(f"--a-translation {m.a_translation}")
+    if cfg.steps:
+        parts.append(f"--steps {cfg.steps}")
+    parts += [f"--minutes {cfg.minutes:g}", f"--threads {cfg.threads}"]
+    if out_dir is not None:
+        parts.append(f"--out {out_dir}")
+    return " ".join(parts)
+
+
+def _network_description(cfg: TrainConfig, n_params: int) -> str:
+    m = dataclasses.asdict(cfg.model)
+    if cfg.arch == "se3assembly":
+        return f"""SE(3)-Assembly baseline (Wu et al. 2023; `simassembly/learning/se3assembly.py`): one shared
+single-scale VN-DGCNN encoder (kNN {m['k']}, {m['channels']} vector channels x {m['n_layers']} layers, {m['feat_channels']}
+output channels) for both objects, cross-object correlation of their invariant channel Gram matrices
+mixing each object's equivariant feature, a VN regressor per role giving two rotation vectors
+(Gram-Schmidt, the first on the category symmetry axis) and a translation offset; both poses in
+one pass (no canonical-B step). {m['n_points']} points per cloud; {n_params:,} parameters; float16 weights."""
+    design = "joint (w/o two-step: shared encoder, Branch A sees B as observed)" if m["joint"] else \
+        "two-step (Branch B: B's pose; Branch A: A's pose from A and B moved to canonical by B's pose)"
+    return f"""2BY2 network, {design}. Encoder `{m['encoder']}`
+({'equivariant, Vector Neurons' if m['encoder'] == 'vn_dgcnn' else 'not equivariant: trained with SO(3) augmentation'}),
+kNN {tuple(m['k'])}, dynamic graph {m['dynamic_graph']}, {m['channels']} channels x {m['n_layers']} layers,
+{m['feat_channels']} output channels; Branch A translation head `{m['a_translation']}`; {m['n_points']} points per
+cloud; {n_params:,} parameters; weights stored as float16. Rotation head: one vector on the object's symmetry
+axis, the second axis from the top eigenvector of a per-point second moment (discrete symmetry) or
+Gram-Schmidt (continuous/none); the symmetry layout is category-level and stored in the checkpoint;
+Branch A scales each of A's vector channels by one invariant scalar of B."""
+
+
 def write_model_card(path: Path, cfg: TrainConfig, info: dict, n_params: int) -> None:
     """The card: what was trained on what, for how long, and how it scores on held-out train-split shapes."""
     v = info["val"]
     m = dataclasses.asdict(cfg.model)
-    text = f"""# twobytwo checkpoint `{cfg.name}`
+    budget = f"{cfg.steps} steps (fixed)" if cfg.steps else f"{cfg.minutes:g} min (time budget)"
+    text = f"""# pose-network checkpoint `{cfg.name}` ({cfg.arch})
 
-The 2BY2 two-step network (Branch B: B's pose from B's cloud; Branch A: A's pose from A's cloud and B
-moved to canonical by B's pose), trained by `python -m simassembly.train --task {','.join(cfg.tasks)}
---name {cfg.name} --minutes {cfg.minutes:g} --threads {cfg.threads}`.
+Trained by `{train_command(cfg, path.parent)}`.
 
+- Network: {_network_description(cfg, n_params)}
 - Tasks: {', '.join(cfg.tasks)}; data `data/<task>_train.npz` from `python -m simassembly.dataset`
   (train shape seeds only; each shape once as full surface clouds at a random pose and once as camera
   clouds from a trial scene). {info['n_train_samples']} training samples, {info['n_val_samples']} held out
   (the last {cfg.val_frac:.0%} of the train shapes).
-- Network: encoder `{m['encoder']}`, kNN {tuple(m['k'])}, dynamic graph {m['dynamic_graph']}, {m['channels']}
-  vector channels x {m['n_layers']} layers, {m['feat_channels']} output channels; {m['n_points']} points per cloud;
-  {n_params:,} parameters; weights stored as float16.
-- Equivariant by construction: VN layers; rotation head = one VN vector on the object's symmetry axis,
-  the second axis from the top eigenvector of a per-point second moment (discrete symmetry) or
-  Gram-Schmidt (continuous/none); translation = one VN vector (offset of the canonical origin from the
-  centroid); the symmetry layout is category-level and stored in the checkpoint; Branch A scales each of A's vector
-  channels by one invariant scalar of B (the released code's per-xyz scaling breaks equivariance).
 - Loss: {m['lambda_trans']:g} x L1(offset [m]) + {m['lambda_rot']:g} x geodesic [rad], minimised over symmetry.
-  Adam lr {cfg.lr:g} with cosine decay over the time budget, batch {cfg.batch}, fresh random rotation
+  Adam lr {cfg.lr:g} with cosine decay over the budget ({budget}), batch {cfg.batch}, fresh random rotation
   and point subset per sample per step.
 - Training: {info['steps']} steps in {info['train_minutes']:.1f} min on {cfg.threads} CPU thread(s).
 
-## Held-out (train-split) shapes, Branch A fed ground-truth canonical B
+## Held-out (train-split) shapes, Branch A fed ground-truth canonical B (two-step) / as trained (joint)
 
 | | rotation [deg] | offset L1 [mm] |
 |---|---|---|
@@ -285,8 +332,22 @@ Test-shape pose benchmark and robot trials: see below (appended by
     path.write_text(text)
 
 
+def model_config(arch: str = "twostep", encoder: str = "vn_dgcnn", single_scale: bool = False, joint: bool = False,
+                 a_translation: str = "equivariant") -> TwoStepConfig | SE3AssemblyConfig:
+    """The CPU-sized network config for an architecture and its ablation switches (256 points)."""
+    if arch == "se3assembly":
+        if encoder != "vn_dgcnn" or single_scale or joint or a_translation != "equivariant":
+            raise ConfigError("--arch se3assembly takes none of --encoder/--single-scale/--joint/--a-translation")
+        return SE3AssemblyConfig(n_points=256)
+    model = TrainConfig.__dataclass_fields__["model"].default_factory()
+    if single_scale:
+        model = model.single_scale(16)
+    return dataclasses.replace(model, encoder=encoder, joint=joint, a_translation=a_translation)
+
+
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m simassembly.train", description="Train the two-step pose network.")
+    p = argparse.ArgumentParser(prog="python -m simassembly.train",
+                                description="Train a pose network (2BY2 two-step, its ablations, or the SE(3)-Assembly baseline).")
     p.add_argument("--task", required=True, help="a task, or several separated by commas (multi-task)")
     p.add_argument("--name", default=None, help="checkpoint name [the task name]")
     p.add_argument("--minutes", type=float, default=20.0, help="training time budget [20]")
@@ -296,20 +357,26 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--data", type=Path, default=DEFAULT_DIR)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    p.add_argument("--arch", default="twostep", choices=("twostep", "se3assembly"),
+                   help="network: the 2BY2 two-step network or the SE(3)-Assembly baseline [twostep]")
+    p.add_argument("--encoder", default="vn_dgcnn", choices=("vn_dgcnn", "pointnet", "dgcnn"),
+                   help="twostep encoder (ablation: pointnet, dgcnn) [vn_dgcnn]")
     p.add_argument("--single-scale", action="store_true", help="ablation: one kNN scale (k=16)")
+    p.add_argument("--joint", action="store_true", help="ablation: joint prediction, no canonical-B step")
+    p.add_argument("--steps", type=int, default=None,
+                   help="fixed step budget (LR schedule over steps; --minutes is then a cap)")
     p.add_argument("--a-translation", default="equivariant", choices=("equivariant", "canonical"),
                    help="Branch A's translation head [equivariant]")
     a = p.parse_args(argv)
     tasks = tuple(t.strip() for t in a.task.split(",") if t.strip())
     try:
-        if a.minutes <= 0 or a.batch < 1 or a.threads < 1:
-            raise ConfigError(f"--minutes {a.minutes}, --batch {a.batch}, --threads {a.threads}: must be positive")
-        model = TrainConfig.__dataclass_fields__["model"].default_factory()
-        if a.single_scale:
-            model = model.single_scale(16)
-        model = dataclasses.replace(model, a_translation=a.a_translation)
+        if a.minutes <= 0 or a.batch < 1 or a.threads < 1 or (a.steps is not None and a.steps < 1):
+            raise ConfigError(f"--minutes {a.minutes}, --batch {a.batch}, --threads {a.threads}, --steps {a.steps}: "
+                              "must be positive")
+        model = model_config(a.arch, encoder=a.encoder, single_scale=a.single_scale, joint=a.joint,
+                             a_translation=a.a_translation)
         cfg = TrainConfig(tasks=tasks, name=a.name or "_".join(tasks), minutes=a.minutes, max_steps=a.max_steps,
-                          batch=a.batch, lr=a.lr, threads=a.threads, model=model)
+                          batch=a.batch, lr=a.lr, threads=a.threads, steps=a.steps, model=model)
         info = train(cfg, a.data, a.out)
     except SimAssemblyError as exc:
         print(f"error: {exc}", file=sys.stderr)

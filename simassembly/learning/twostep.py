@@ -78,6 +78,9 @@ class TwoStepConfig:
     # in canonical coordinates from an MLP on A's invariants and a plain encoding of canonical B, rotated
     # into the observed frame by A's predicted rotation: where A goes is a fact of B's canonical geometry)
     a_translation: str = "equivariant"
+    # ablation "w/o two-step" (paper, Ablation): one encoder shared by both objects and Branch A given B's
+    # *observed* cloud (centred), so both poses come from the inputs jointly, with no canonical-B step
+    joint: bool = False
 
     @staticmethod
     def tiny() -> TwoStepConfig:
@@ -350,13 +353,29 @@ class TwoStepNet(nn.Module):
         self.cfg = cfg
         self.branch_b = BranchB(cfg)
         self.branch_a = BranchA(cfg)
+        if cfg.joint:
+            self.branch_b.encoder = self.branch_a.encoder  # "the same encoder extracts E_B"
+
+    def context_b(self, points_b: torch.Tensor, pose_b: PoseOutput | None) -> torch.Tensor:
+        """What Branch A sees of B: B in its canonical frame by ``pose_b`` (two-step) or, for the joint
+        ablation, B's observed cloud centred on its centroid."""
+        if self.cfg.joint:
+            return _centre(points_b)[0]
+        return canonicalize(points_b, pose_b)
 
     def forward(self, points_a: torch.Tensor, points_b: torch.Tensor, info_a: AxisInfo | None = None,
                 info_b: AxisInfo | None = None) -> tuple[PoseOutput, PoseOutput]:
         """Observed clouds ``[B, N, 3]`` each -> ``(pose_a, pose_b)``; A's pose uses B canonicalised by pose_b."""
         pose_b = self.branch_b(points_b, info_b)
-        pose_a = self.branch_a(points_a, canonicalize(points_b, pose_b).detach(), info_a)
+        pose_a = self.branch_a(points_a, self.context_b(points_b, pose_b).detach(), info_a)
         return pose_a, pose_b
+
+    def training_poses(self, batch: dict) -> tuple[PoseOutput, PoseOutput]:
+        """Poses for the loss on a training batch (``train.make_batch``): Branch A gets B in its
+        *ground-truth* canonical pose (the paper's two-step training), or B as observed (joint)."""
+        pose_b = self.branch_b(batch["pts_b"], batch["info_b"])
+        ctx = _centre(batch["pts_b"])[0] if self.cfg.joint else batch["canon_b"]
+        return self.branch_a(batch["pts_a"], ctx, batch["info_a"]), pose_b
 
     @torch.no_grad()
     def predict(self, points_a: torch.Tensor, points_b: torch.Tensor, info_a: AxisInfo | None = None,

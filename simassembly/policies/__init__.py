@@ -8,7 +8,7 @@ from collections.abc import Callable
 from ..errors import ConfigError, UnknownNameError
 from .base import GroundTruth, Policy, PosePrediction
 
-__all__ = ["GroundTruth", "Policy", "PosePrediction", "POLICY_NAMES", "make_policy", "parse_pose_noise"]
+__all__ = ["GroundTruth", "Policy", "PosePrediction", "POLICY_NAMES", "LEARNED_NAMES", "make_policy", "parse_pose_noise"]
 
 
 def parse_pose_noise(text: str) -> tuple[float, float]:
@@ -36,13 +36,20 @@ def _noisy_oracle(pose_noise: str = "30,20", **_: object) -> Policy:
     return NoisyOraclePolicy(noise_m, noise_rad)
 
 
-def _twobytwo(task: str | None = None, checkpoint: str | None = None, **_: object) -> Policy:
-    from .twobytwo import TwoByTwoPolicy
+def _learned(name: str) -> Callable[..., Policy]:
+    def make(task: str | None = None, checkpoint: str | None = None, **_: object) -> Policy:
+        from .twobytwo import LearnedPosePolicy
 
-    return TwoByTwoPolicy(task=task, checkpoint=checkpoint)
+        return LearnedPosePolicy(name, task=task, checkpoint=checkpoint)
+
+    return make
 
 
-_FACTORIES: dict[str, Callable[..., Policy]] = {"oracle": _oracle, "noisy-oracle": _noisy_oracle, "twobytwo": _twobytwo}
+# the learned policies' names, as in policies/twobytwo.py's LEARNED (kept here so listing them imports no torch)
+LEARNED_NAMES = ("twobytwo", "twobytwo-matched", "twobytwo-single-scale", "twobytwo-dgcnn", "twobytwo-pointnet",
+                 "twobytwo-joint", "se3assembly")
+_FACTORIES: dict[str, Callable[..., Policy]] = {"oracle": _oracle, "noisy-oracle": _noisy_oracle,
+                                                **{n: _learned(n) for n in LEARNED_NAMES}}
 POLICY_NAMES = tuple(sorted(_FACTORIES))
 
 

@@ -1,16 +1,20 @@
-"""The paper's two-step equivariant network as a policy: camera clouds in, M_A and M_B out.
+"""Learned pose networks as policies: camera clouds in, M_A and M_B out.
 
-Checkpoints are ``policies/twobytwo/<name>.pt`` (``python -m simassembly.train``),
-each with a model card ``<name>.md``. The policy picks ``<task>.pt`` unless a
-checkpoint path is given. Inference: each cloud is thinned to the network's
-point count by farthest-point sampling (seeded, so a trial repeats), Branch B
-predicts B's pose, B's cloud is moved to canonical by that *predicted* pose
-and Branch A predicts A's pose from it (the paper's test-time two-step).
-torch is imported here only, when the policy is made.
+One class serves every learned policy (the 2BY2 network, its ablations, the
+SE(3)-Assembly baseline); they differ by checkpoint folder, listed in
+:data:`LEARNED`. Checkpoints are ``<folder>/<task>.pt`` (``python -m
+simassembly.train``), each with a model card ``<task>.md``; a checkpoint path
+may be given instead. Inference: each cloud is thinned to the network's point
+count by farthest-point sampling (seeded, so a trial repeats), then the
+network's ``predict``: for the two-step network Branch B predicts B's pose, B's
+cloud is moved to canonical by that *predicted* pose and Branch A predicts A's
+pose from it (the paper's test-time two-step). torch is imported here only,
+when the policy is made.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -18,27 +22,56 @@ import numpy as np
 from ..errors import CheckpointError
 from .base import Policy, PosePrediction
 
-CHECKPOINT_DIR = Path(__file__).resolve().parents[2] / "policies" / "twobytwo"
+POLICY_ROOT = Path(__file__).resolve().parents[2] / "policies"
+CHECKPOINT_DIR = POLICY_ROOT / "twobytwo"
 FORMAT = "simassembly-twobytwo-v1"
 
 
-def checkpoint_path(task: str | None, checkpoint: str | Path | None) -> Path:
+@dataclass(frozen=True)
+class LearnedSpec:
+    """A learned policy: where its checkpoints live and the ``simassembly.train`` flags that make them."""
+
+    folder: str  # relative to policies/
+    train_flags: str
+    description: str
+
+
+#: Every learned policy. ``twobytwo`` is the shipped network (time-budgeted, issue 3); the others are the
+#: comparison set (issue 4), trained by ``python -m simassembly.train_baselines`` on a fixed step budget.
+LEARNED: dict[str, LearnedSpec] = {
+    "twobytwo": LearnedSpec("twobytwo", "", "2BY2 two-step, two-scale VN-DGCNN (shipped, time budget)"),
+    "twobytwo-matched": LearnedSpec("ablations/twobytwo", "", "2BY2 two-step, two-scale VN-DGCNN (matched budget)"),
+    "twobytwo-single-scale": LearnedSpec("ablations/single-scale", "--single-scale", "2BY2, single-scale VN-DGCNN"),
+    "twobytwo-dgcnn": LearnedSpec("ablations/dgcnn", "--encoder dgcnn", "2BY2, DGCNN encoder (not equivariant)"),
+    "twobytwo-pointnet": LearnedSpec("ablations/pointnet", "--encoder pointnet", "2BY2, PointNet encoder (not equivariant)"),
+    "twobytwo-joint": LearnedSpec("ablations/joint", "--joint", "2BY2 w/o two-step (joint prediction)"),
+    "se3assembly": LearnedSpec("se3assembly", "--arch se3assembly", "SE(3)-Assembly baseline (joint, correlation)"),
+}
+
+
+def checkpoint_dir(policy: str) -> Path:
+    return POLICY_ROOT / LEARNED[policy].folder
+
+
+def checkpoint_path(task: str | None, checkpoint: str | Path | None, folder: Path = CHECKPOINT_DIR) -> Path:
     if checkpoint:
         return Path(checkpoint)
     if not task:
-        raise CheckpointError("twobytwo: no task to choose a checkpoint for; pass --checkpoint PATH")
-    return CHECKPOINT_DIR / f"{task}.pt"
+        raise CheckpointError(f"{folder.name}: no task to choose a checkpoint for; pass --checkpoint PATH")
+    return folder / f"{task}.pt"
 
 
 def load_network(path: Path):
-    """(TwoStepNet in eval mode, its payload) from a checkpoint file; CheckpointError names what is wrong."""
+    """(network in eval mode, its payload) from a checkpoint file; CheckpointError names what is wrong."""
     import torch
 
-    from ..learning.twostep import TwoStepConfig, TwoStepNet
+    from ..learning.models import build_network, config_from_dict
 
     if not path.exists():
-        avail = sorted(p.name for p in CHECKPOINT_DIR.glob("*.pt")) if CHECKPOINT_DIR.exists() else []
-        raise CheckpointError(f"checkpoint {path} does not exist; shipped checkpoints: {', '.join(avail) or 'none'}")
+        avail = sorted(p.name for p in path.parent.glob("*.pt") if not p.name.endswith(".ckpt.pt")) \
+            if path.parent.exists() else []
+        raise CheckpointError(f"checkpoint {path} does not exist; checkpoints in {path.parent}: "
+                              f"{', '.join(avail) or 'none'}")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as exc:  # torch raises many types for a truncated/corrupt file
@@ -46,25 +79,26 @@ def load_network(path: Path):
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {path} is not a {FORMAT} file")
     try:
-        cfg_dict = dict(payload["model_config"])
-        for key in ("k", "context_k"):
-            cfg_dict[key] = tuple(cfg_dict[key])
-        net = TwoStepNet(TwoStepConfig(**cfg_dict))
+        arch = payload.get("arch", "twostep")  # checkpoints before the baselines carry no arch: two-step
+        net = build_network(arch, config_from_dict(arch, dict(payload["model_config"])))
         net.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in payload["state_dict"].items()})
-    except (KeyError, TypeError, RuntimeError) as exc:
+    except (KeyError, TypeError, RuntimeError, ValueError) as exc:
         raise CheckpointError(f"checkpoint {path} does not match the network: {exc}") from exc
     net.eval()
     return net, payload
 
 
-class TwoByTwoPolicy(Policy):
-    name = "twobytwo"
+class LearnedPosePolicy(Policy):
+    """Any checkpoint of :mod:`simassembly.train` as a policy."""
 
-    def __init__(self, task: str | None = None, checkpoint: str | Path | None = None, threads: int = 1):
+    def __init__(self, name: str = "twobytwo", task: str | None = None, checkpoint: str | Path | None = None,
+                 threads: int = 1):
         import torch
 
         torch.set_num_threads(threads)  # 1 thread beats 2 on these shared CPUs (DESIGN.md §7)
-        self.path = checkpoint_path(task, checkpoint)
+        self.name = name
+        folder = checkpoint_dir(name) if name in LEARNED else CHECKPOINT_DIR
+        self.path = checkpoint_path(task, checkpoint, folder)
         self.net, self.payload = load_network(self.path)
         self.n_points = int(self.payload["model_config"]["n_points"])
         layouts = self.payload.get("info", {}).get("layouts", {})
@@ -84,10 +118,17 @@ class TwoByTwoPolicy(Policy):
     def predict(self, cloud_a: np.ndarray, cloud_b: np.ndarray) -> PosePrediction:
         import torch
 
-        pa = torch.as_tensor(self._thin(cloud_a)[None], dtype=torch.float32)
-        pb = torch.as_tensor(self._thin(cloud_b)[None], dtype=torch.float32)
         from ..learning.twostep import AxisInfo
 
+        pa = torch.as_tensor(self._thin(cloud_a)[None], dtype=torch.float32)
+        pb = torch.as_tensor(self._thin(cloud_b)[None], dtype=torch.float32)
         info_a, info_b = (AxisInfo.batch([tuple(self.layout[o])]) for o in ("a", "b"))
         pose_a, pose_b = self.net.predict(pa, pb, info_a, info_b)
         return PosePrediction(m_a=pose_a.to_matrix()[0], m_b=pose_b.to_matrix()[0])
+
+
+class TwoByTwoPolicy(LearnedPosePolicy):
+    """The shipped 2BY2 network (``policies/twobytwo/<task>.pt``)."""
+
+    def __init__(self, task: str | None = None, checkpoint: str | Path | None = None, threads: int = 1):
+        super().__init__("twobytwo", task, checkpoint, threads)

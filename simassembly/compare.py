@@ -1,0 +1,411 @@
+"""Every policy through the robot trials and the pose benchmark: the paper's two comparison tables.
+
+    python -m simassembly.compare --tasks cup,flower,bread,plug --trials 10
+        [--policies all] [--seed 0] [--shapes 20] [--out results/compare] [--workers 2] [--recompute robot,pose]
+
+Writes into ``--out``:
+
+* ``robot.md`` / ``robot.csv``: successes per task per policy and overall %, with failure reasons
+  (the paper's robot table; its real-robot figures are shown for reference);
+* ``pose.md`` / ``pose.csv``: RMSE(T), RMSE(R), Chamfer per task per policy on the held-out test shapes
+  (camera clouds, the robot's input, and full surface clouds), mean of A and B as in the paper;
+* ``success.png``: a bar chart of success per task and policy;
+* ``results.md``: both tables with the command, the commit and the training budgets of the checkpoints.
+
+"Every available policy": the oracle (upper reference) and each learned policy whose checkpoints exist
+for all the tasks (``python -m simassembly.train_baselines`` trains the comparison set). Results are
+cached per (policy, task) under ``--out/cache/`` keyed by the settings, the checkpoint's SHA-256 and
+the task file's digest, and reused unless ``--recompute`` names them (code changes outside those keys
+need ``--recompute``). Robot results are written after every trial, so an interrupted run keeps what
+finished and the next run only does the missing seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from .errors import ConfigError, SimAssemblyError
+from .run import MAX_WORKERS, TrialJob, execute_jobs, success_lower_bound, task_file_digest, write_json_atomic
+from .tasks import get_task
+from .trial import TrialResult
+
+DEFAULT_OUT = Path("results/compare")
+REFERENCE_POLICIES = ("oracle",)
+#: The 2BY2 paper's real-robot table (successes of 10), for reference only: other robot, other objects.
+PAPER_ROBOT = {"twobytwo": {"cup": 8, "flower": 10, "bread": 6, "plug": 7},
+               "se3assembly": {"cup": 2, "flower": 4, "bread": 1, "plug": 2}}
+RECOMPUTE_CHOICES = ("robot", "pose", "all")
+
+
+# ------------------------------------------------------------------------------------------- policies
+def learned_names() -> tuple[str, ...]:
+    from .policies import LEARNED_NAMES
+
+    return LEARNED_NAMES
+
+
+def checkpoint_file(policy: str, task: str) -> Path | None:
+    """The checkpoint a learned policy uses for ``task`` (None for the oracle)."""
+    if policy not in learned_names():
+        return None
+    from .policies.twobytwo import checkpoint_dir
+
+    return checkpoint_dir(policy) / f"{task}.pt"
+
+
+def available_policies(tasks: list[str]) -> list[str]:
+    """The oracle and every learned policy with a checkpoint for each task, in the registry's order."""
+    out = list(REFERENCE_POLICIES)
+    for name in learned_names():
+        if all(checkpoint_file(name, t).exists() for t in tasks):
+            out.append(name)
+    return out
+
+
+def choose_policies(text: str, tasks: list[str]) -> list[str]:
+    if text == "all":
+        return available_policies(tasks)
+    names = [x.strip() for x in text.split(",") if x.strip()]
+    valid = (*REFERENCE_POLICIES, *learned_names())
+    for n in names:
+        if n not in valid:
+            raise ConfigError(f"--policies: unknown policy {n!r}; valid: all, {', '.join(valid)}")
+        missing = [str(checkpoint_file(n, t)) for t in tasks if n in learned_names() and not checkpoint_file(n, t).exists()]
+        if missing:
+            raise ConfigError(f"--policies {n}: no checkpoint {', '.join(missing)}; "
+                              f"train it with: python -m simassembly.train_baselines --policies {n}")
+    return names
+
+
+def _sha256(path: Path | None) -> str | None:
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path is not None else None
+
+
+def training_budget(policy: str, task: str) -> str:
+    """'<steps> steps, <min> min' from a learned checkpoint's info ('' for the oracle)."""
+    p = checkpoint_file(policy, task)
+    if p is None:
+        return ""
+    import torch
+
+    info = torch.load(p, map_location="cpu", weights_only=False).get("info", {})
+    return f"{info.get('steps', '?')} steps, {info.get('train_minutes', float('nan')):.1f} min"
+
+
+# ------------------------------------------------------------------------------------------- cache
+class Cache:
+    """One JSON file per (kind, policy, task) under ``root``; an entry is valid only for its key."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+
+    def path(self, kind: str, policy: str, task: str) -> Path:
+        return self.root / kind / f"{policy}__{task}.json"
+
+    def load(self, kind: str, policy: str, task: str, key: dict) -> dict | None:
+        p = self.path(kind, policy, task)
+        try:
+            entry = json.loads(p.read_text())
+        except (OSError, ValueError):
+            return None  # missing or unreadable: recompute
+        return entry if isinstance(entry, dict) and entry.get("key") == key else None
+
+    def store(self, kind: str, policy: str, task: str, key: dict, **data) -> None:
+        p = self.path(kind, policy, task)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(p, {"key": key, **data})
+
+
+def robot_key(policy: str, task: str, seed: int, trials: int) -> dict:
+    # the seeds are not in the key: an entry holds whichever seeds finished, the run adds the missing ones
+    return {"policy": policy, "task": task, "split": "test", "checkpoint_sha256": _sha256(checkpoint_file(policy, task)),
+            "task_sha256": task_file_digest(get_task(task))}
+
+
+def pose_key(policy: str, task: str, shapes: int) -> dict:
+    return {"policy": policy, "task": task, "shapes": shapes, "checkpoint_sha256": _sha256(checkpoint_file(policy, task))}
+
+
+# ------------------------------------------------------------------------------------------- running
+def run_robot(policies: list[str], tasks: list[str], seed: int, trials: int, workers: int, cache: Cache,
+              recompute: bool, progress: bool = True) -> dict[tuple[str, str], list[TrialResult]]:
+    """Trials at seeds ``seed..seed+trials-1`` for every (policy, task), reusing cached trials."""
+    seeds = range(seed, seed + trials)
+    done: dict[tuple[str, str], dict[int, TrialResult]] = {}
+    keys = {}
+    jobs = []
+    for pol in policies:
+        for t in tasks:
+            keys[pol, t] = robot_key(pol, t, seed, trials)
+            entry = None if recompute else cache.load("robot", pol, t, keys[pol, t])
+            have = {r["seed"]: TrialResult(**r) for r in (entry or {}).get("trials", [])}
+            done[pol, t] = have
+            jobs += [TrialJob(t, pol, s, "test") for s in seeds if s not in have]
+    bar = None
+    if progress and jobs:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), desc="robot trials", unit="trial", file=sys.stderr)
+
+    def record(job: TrialJob, r: TrialResult) -> None:
+        have = done[job.policy, job.task]
+        have[r.seed] = r
+        cache.store("robot", job.policy, job.task, keys[job.policy, job.task],
+                    trials=[x.to_json() for _, x in sorted(have.items())])
+        if bar is not None:
+            bar.update(1)
+
+    try:
+        if jobs:
+            execute_jobs(jobs, workers, record)
+    finally:
+        if bar is not None:
+            bar.close()
+    return {k: [v[s] for s in seeds] for k, v in done.items()}
+
+
+def run_pose(policies: list[str], tasks: list[str], shapes: int, data_dir: Path, cache: Cache,
+             recompute: bool) -> dict[tuple[str, str], dict]:
+    """The pose benchmark of every learned policy on every task (the oracle has no pose row)."""
+    from .bench_pose import measure
+
+    out = {}
+    for pol in policies:
+        if pol not in learned_names():
+            continue
+        for t in tasks:
+            key = pose_key(pol, t, shapes)
+            entry = None if recompute else cache.load("pose", pol, t, key)
+            if entry is None:
+                print(f"pose benchmark: {pol} on {t}", file=sys.stderr)
+                entry = {"result": measure(t, pol, shapes, data_dir)}
+                cache.store("pose", pol, t, key, **entry)
+            out[pol, t] = entry["result"]
+    return out
+
+
+# ------------------------------------------------------------------------------------------- tables
+def _reasons(results: list[TrialResult]) -> str:
+    counts: dict[str, int] = {}
+    for r in results:
+        if not r.success:
+            counts[r.failure or "?"] = counts.get(r.failure or "?", 0) + 1
+    return ", ".join(f"{k} x{v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1]))
+
+
+def robot_rows(robot: dict, policies: list[str], tasks: list[str]) -> list[dict]:
+    rows = []
+    for pol in policies:
+        per = {t: robot[pol, t] for t in tasks}
+        k = sum(sum(r.success for r in v) for v in per.values())
+        n = sum(len(v) for v in per.values())
+        rows.append({"policy": pol, **{t: sum(r.success for r in per[t]) for t in tasks}, "successes": k, "trials": n,
+                     "overall_pct": 100.0 * k / n, "lower95_pct": 100.0 * success_lower_bound(k, n),
+                     "failures": "; ".join(f"{t}: {_reasons(per[t])}" for t in tasks if _reasons(per[t]))})
+    return rows
+
+
+def robot_markdown(rows: list[dict], tasks: list[str], trials: int, descriptions: dict[str, str]) -> str:
+    head = "| policy | " + " | ".join(tasks) + " | overall | 95% lower bound |"
+    lines = [head, "|" + "---|" * (len(tasks) + 3)]
+    for r in rows:
+        lines.append(f"| {r['policy']} | " + " | ".join(f"{r[t]}/{trials}" for t in tasks)
+                     + f" | {r['overall_pct']:.1f}% | {r['lower95_pct']:.1f}% |")
+    if set(tasks) <= set(PAPER_ROBOT["twobytwo"]):
+        for pol, vals in PAPER_ROBOT.items():
+            k = sum(vals[t] for t in tasks)
+            lines.append(f"| *paper, real robot: {pol}* | " + " | ".join(f"*{vals[t]}/10*" for t in tasks)
+                         + f" | *{100 * k / (10 * len(tasks)):.1f}%* | |")
+    lines += ["", "Policies: " + "; ".join(f"`{p}` {descriptions.get(p, '')}".rstrip() for p in [r["policy"] for r in rows]) + ".",
+              "", "Failure reasons:", ""]
+    lines += [f"- `{r['policy']}`: {r['failures'] or 'none'}" for r in rows]
+    return "\n".join(lines)
+
+
+def pose_rows(pose: dict, policies: list[str], tasks: list[str]) -> list[dict]:
+    rows = []
+    for pol in policies:
+        for t in tasks:
+            if (pol, t) not in pose:
+                continue
+            res = pose[pol, t]
+            for kind in ("cam", "full"):
+                for obj in ("a", "b", "mean"):
+                    m = res[kind][obj]
+                    rows.append({"policy": pol, "task": t, "clouds": kind, "object": obj, **m,
+                                 "latency_ms_median": res["latency_ms"]["median"], "shapes": res["shapes"]})
+    return rows
+
+
+def pose_markdown(rows: list[dict], policies: list[str], tasks: list[str]) -> str:
+    parts = []
+    for kind, title in (("cam", "camera clouds (the robot's input)"), ("full", "full surface clouds")):
+        lines = [f"### {title}: mean of A and B", "",
+                 "| policy | " + " | ".join(f"{t} RMSE(T) [mm] | {t} RMSE(R) [deg] | {t} CD [mm^2]" for t in tasks) + " |",
+                 "|---|" + "---|---|---|" * len(tasks)]
+        by = {(r["policy"], r["task"]): r for r in rows if r["clouds"] == kind and r["object"] == "mean"}
+        for pol in policies:
+            if not any((pol, t) in by for t in tasks):
+                continue
+            cells = []
+            for t in tasks:
+                r = by.get((pol, t))
+                cells += ["-"] * 3 if r is None else [f"{1000 * r['rmse_t']:.1f}", f"{r['rmse_r_deg']:.1f}",
+                                                      f"{1e6 * r['chamfer']:.2f}"]
+            lines.append(f"| {pol} | " + " | ".join(cells) + " |")
+        parts.append("\n".join(lines))
+    return "\n\n".join(parts)
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    if not rows:
+        path.write_text("")
+        return
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    tmp.replace(path)
+
+
+def bar_chart(path: Path, rows: list[dict], tasks: list[str], trials: int) -> None:
+    """Grouped bars: one group per task (and overall), one bar per policy, success rate in %."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    groups = [*tasks, "overall"]
+    x = np.arange(len(groups))
+    width = 0.8 / max(len(rows), 1)
+    fig, ax = plt.subplots(figsize=(1.6 + 1.4 * len(groups) + 0.15 * len(rows) * len(groups), 4.2), dpi=110)
+    for i, r in enumerate(rows):
+        vals = [100.0 * r[t] / trials for t in tasks] + [r["overall_pct"]]
+        ax.bar(x - 0.4 + width * (i + 0.5), vals, width, label=r["policy"])
+    ax.set_xticks(x, groups)
+    ax.set_ylabel(f"success [%] ({trials} trials per task)")
+    ax.set_ylim(0, 105)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.1), frameon=False)
+    fig.tight_layout()
+    tmp = path.with_name(path.stem + ".tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    tmp.replace(path)
+
+
+def git_commit() -> str:
+    try:
+        root = Path(__file__).resolve().parents[1]
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True,
+                               text=True, check=True).stdout.strip()
+        return sha + (" (with uncommitted changes)" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown (not a git checkout)"
+
+
+# ------------------------------------------------------------------------------------------- main
+def parse(argv: list[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m simassembly.compare", description=__doc__.split("\n")[0])
+    p.add_argument("--tasks", default="cup,flower,bread,plug")
+    p.add_argument("--trials", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--policies", default="all", help="all (every available policy) or a comma-separated list")
+    p.add_argument("--shapes", type=int, default=20, help="test shapes in the pose benchmark [20]")
+    p.add_argument("--data", type=Path, default=Path("data"))
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--recompute", default="", help=f"comma-separated: {', '.join(RECOMPUTE_CHOICES)}")
+    p.add_argument("--no-pose", action="store_true", help="robot table only")
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse(argv)
+    cmd = "python -m simassembly.compare " + " ".join(sys.argv[1:] if argv is None else argv)
+    try:
+        tasks = [get_task(t.strip()).name for t in a.tasks.split(",") if t.strip()]
+        if not tasks:
+            raise ConfigError("--tasks: give at least one task")
+        if a.trials < 1 or a.shapes < 1 or a.seed < 0:
+            raise ConfigError(f"--trials {a.trials}, --shapes {a.shapes}, --seed {a.seed}: trials and shapes >= 1, seed >= 0")
+        if not 1 <= a.workers <= MAX_WORKERS:
+            raise ConfigError(f"--workers {a.workers}: must be in 1..{MAX_WORKERS}")
+        recompute = {x.strip() for x in a.recompute.split(",") if x.strip()}
+        bad = recompute - set(RECOMPUTE_CHOICES)
+        if bad:
+            raise ConfigError(f"--recompute {','.join(sorted(bad))}: valid: {', '.join(RECOMPUTE_CHOICES)}")
+        policies = choose_policies(a.policies, tasks)
+        cache = Cache(a.out / "cache")
+        t0 = time.perf_counter()
+        robot = run_robot(policies, tasks, a.seed, a.trials, a.workers, cache, recompute & {"robot", "all"} != set())
+        pose = {} if a.no_pose else run_pose(policies, tasks, a.shapes, a.data, cache, recompute & {"pose", "all"} != set())
+    except SimAssemblyError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("\ninterrupted: finished trials are cached; rerun the same command to go on", file=sys.stderr)
+        return 130
+    from .policies.twobytwo import LEARNED
+
+    desc = {"oracle": "(true poses: the pipeline's ceiling)", **{k: f"({v.description})" for k, v in LEARNED.items()}}
+    a.out.mkdir(parents=True, exist_ok=True)
+    rrows = robot_rows(robot, policies, tasks)
+    prow = pose_rows(pose, policies, tasks)
+    robot_md = robot_markdown(rrows, tasks, a.trials, desc)
+    pose_md = pose_markdown(prow, policies, tasks) if prow else "(no learned policy, or --no-pose)"
+    (a.out / "robot.md").write_text(robot_md + "\n")
+    (a.out / "pose.md").write_text(pose_md + "\n")
+    write_csv(a.out / "robot.csv", rrows)
+    write_csv(a.out / "pose.csv", prow)
+    bar_chart(a.out / "success.png", rrows, tasks, a.trials)
+    budgets = [f"| {pol} | " + " | ".join(training_budget(pol, t) for t in tasks) + " |"
+               for pol in policies if pol in learned_names()]
+    text = f"""# Policy comparison: robot trials and pose benchmark
+
+Command: `{cmd}`
+Commit: `{git_commit()}`
+Date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; robot trials at seeds {a.seed}..{a.seed + a.trials - 1} on
+the test shapes; pose benchmark on {a.shapes} test shapes per task.
+
+## Robot trials (successes of {a.trials})
+
+{robot_md}
+
+![success per task and policy](success.png)
+
+## Pose benchmark (test shapes)
+
+RMSE(T) of the object's centre, RMSE(R) over symmetry-aligned Euler angles (DESIGN.md §7), Chamfer
+distance (CD, mean squared nearest distance both ways) between the cloud moved by the predicted and the
+true pose. Per-object (A, B) figures and latency are in `pose.csv`.
+
+{pose_md}
+
+## Training budgets (steps, wall minutes on this machine's CPU)
+
+| policy | {' | '.join(tasks)} |
+|---|{'---|' * len(tasks)}
+{chr(10).join(budgets)}
+"""
+    (a.out / "results.md").write_text(text)
+    print(robot_md)
+    print()
+    print(pose_md)
+    print(f"\nwrote {a.out}/results.md, robot.md/csv, pose.md/csv, success.png in {time.perf_counter() - t0:.0f} s",
+          file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
