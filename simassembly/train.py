@@ -60,6 +60,9 @@ class TrainConfig:
     # a fixed step budget (the LR schedule runs over it; ``minutes`` is then only a cap): equal budgets
     # across architectures whatever else the machine is doing
     steps: int | None = None
+    # fine-tune: start from this policy file's weights (a finished ``<name>.pt``) instead of random ones;
+    # its own training time is recorded in the card (``prior_minutes``) so budgets add up honestly
+    init: str | None = None
     # 256 points: the kNN graph is quadratic in N; 512 points cost 5x per step on these CPUs
     model: TwoStepConfig | SE3AssemblyConfig = dataclasses.field(default_factory=lambda: TwoStepConfig(n_points=256))
 
@@ -198,12 +201,26 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
     ckpt = out_dir / f"{cfg.name}.ckpt.pt"
     step, elapsed, history = 0, 0.0, []
     rng = np.random.default_rng(cfg.seed)
+    prior_minutes, prior_steps = 0.0, 0
+    if cfg.init and not ckpt.exists():
+        from .policies.twobytwo import load_network
+
+        src, payload = load_network(Path(cfg.init))
+        from .learning.models import config_from_dict
+
+        arch = payload.get("arch", "twostep")
+        if arch != cfg.arch or config_from_dict(arch, dict(payload["model_config"])) != cfg.model:
+            raise ConfigError(f"--init {cfg.init}: its network config differs from this run's; fine-tuning needs the same one")
+        net.load_state_dict(src.state_dict())
+        prior_minutes = float(payload["info"].get("train_minutes", 0.0)) + float(payload["info"].get("prior_minutes", 0.0))
+        prior_steps = int(payload["info"].get("steps", 0)) + int(payload["info"].get("prior_steps", 0))
     if ckpt.exists():
         state = torch.load(ckpt, weights_only=False)
         net.load_state_dict(state["model"])
         opt.load_state_dict(state["optim"])
         step, elapsed, history = state["step"], state["elapsed"], state["history"]
         rng.bit_generator.state = state["rng"]
+        prior_minutes, prior_steps = state.get("prior", (prior_minutes, prior_steps))
         print(f"resumed {ckpt} at step {step} ({elapsed / 60:.1f} min)", file=sys.stderr)
     sched_total = cfg.steps or cfg.max_steps
 
@@ -241,7 +258,7 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
             history.append({"step": step, "minutes": elapsed / 60, "loss_a": run_a, "loss_b": run_b})
             tmp = ckpt.with_suffix(".tmp")
             torch.save({"model": net.state_dict(), "optim": opt.state_dict(), "step": step, "elapsed": elapsed,
-                        "history": history, "rng": rng.bit_generator.state}, tmp)
+                        "history": history, "rng": rng.bit_generator.state, "prior": (prior_minutes, prior_steps)}, tmp)
             tmp.replace(ckpt)
     bar.close()
     val = evaluate(net, val_set, cfg.model, np.random.default_rng(123))
@@ -249,7 +266,8 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
     for t, d in zip(cfg.tasks, datas, strict=True):
         layouts[t] = {o: [int(x) for x in AxisInfo.from_symmetry(symmetry_from_arrays(d[f"sym_axis_{o}"][0], d[f"sym_disc_{o}"][0]))]
                       for o in ("a", "b")}
-    info = {"steps": step, "train_minutes": elapsed / 60, "n_train_samples": train_set.n, "n_val_samples": val_set.n,
+    info = {"steps": step, "train_minutes": elapsed / 60, "prior_minutes": prior_minutes, "prior_steps": int(prior_steps),
+            "init": cfg.init, "n_train_samples": train_set.n, "n_val_samples": val_set.n,
             "val": val, "history": history[-20:], "tasks": list(cfg.tasks), "layouts": layouts}
     save_policy(out_dir / f"{cfg.name}.pt", net, cfg, info)
     write_model_card(out_dir / f"{cfg.name}.md", cfg, info, sum(p.numel() for p in net.parameters()))
@@ -273,6 +291,10 @@ def train_command(cfg: TrainConfig, out_dir: Path | None = None) -> str:
             parts.append(f"--a-translation {m.a_translation}")
     if cfg.steps:
         parts.append(f"--steps {cfg.steps}")
+    if cfg.init:
+        parts.append(f"--init {cfg.init}")
+    if cfg.lr != 1e-3:
+        parts.append(f"--lr {cfg.lr:g}")
     parts += [f"--minutes {cfg.minutes:g}", f"--threads {cfg.threads}"]
     if out_dir is not None:
         parts.append(f"--out {out_dir}")
@@ -300,6 +322,14 @@ Gram-Schmidt (continuous/none); the symmetry layout is category-level and stored
 Branch A scales each of A's vector channels by one invariant scalar of B."""
 
 
+def _prior_text(info: dict) -> str:
+    if not info.get("init"):
+        return ""
+    total = info["train_minutes"] + info["prior_minutes"]
+    return (f", fine-tuned from `{info['init']}` which had {info['prior_steps']} steps in {info['prior_minutes']:.1f} min: "
+            f"**{total:.1f} min in all**")
+
+
 def write_model_card(path: Path, cfg: TrainConfig, info: dict, n_params: int) -> None:
     """The card: what was trained on what, for how long, and how it scores on held-out train-split shapes."""
     v = info["val"]
@@ -317,7 +347,7 @@ Trained by `{train_command(cfg, path.parent)}`.
 - Loss: {m['lambda_trans']:g} x L1(offset [m]) + {m['lambda_rot']:g} x geodesic [rad], minimised over symmetry.
   Adam lr {cfg.lr:g} with cosine decay over the budget ({budget}), batch {cfg.batch}, fresh random rotation
   and point subset per sample per step.
-- Training: {info['steps']} steps in {info['train_minutes']:.1f} min on {cfg.threads} CPU thread(s).
+- Training: {info['steps']} steps in {info['train_minutes']:.1f} min on {cfg.threads} CPU thread(s){_prior_text(info)}.
 
 ## Held-out (train-split) shapes, Branch A fed ground-truth canonical B (two-step) / as trained (joint)
 
@@ -363,6 +393,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="twostep encoder (ablation: pointnet, dgcnn) [vn_dgcnn]")
     p.add_argument("--single-scale", action="store_true", help="ablation: one kNN scale (k=16)")
     p.add_argument("--joint", action="store_true", help="ablation: joint prediction, no canonical-B step")
+    p.add_argument("--init", default=None, help="fine-tune: start from this finished checkpoint's weights")
     p.add_argument("--steps", type=int, default=None,
                    help="fixed step budget (LR schedule over steps; --minutes is then a cap)")
     p.add_argument("--a-translation", default="equivariant", choices=("equivariant", "canonical"),
@@ -376,7 +407,8 @@ def main(argv: list[str] | None = None) -> int:
         model = model_config(a.arch, encoder=a.encoder, single_scale=a.single_scale, joint=a.joint,
                              a_translation=a.a_translation)
         cfg = TrainConfig(tasks=tasks, name=a.name or "_".join(tasks), minutes=a.minutes, max_steps=a.max_steps,
-                          batch=a.batch, lr=a.lr, threads=a.threads, steps=a.steps, model=model)
+                          batch=a.batch, lr=a.lr, threads=a.threads, steps=a.steps, init=a.init,
+                          model=model)
         info = train(cfg, a.data, a.out)
     except SimAssemblyError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -1,0 +1,66 @@
+"""Training options: fixed step budgets, fine-tuning from a finished checkpoint, every architecture trains."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from simassembly.dataset import build_dataset, dataset_path  # noqa: E402
+from simassembly.errors import ConfigError  # noqa: E402
+from simassembly.learning.se3assembly import SE3AssemblyConfig  # noqa: E402
+from simassembly.learning.twostep import TwoStepConfig  # noqa: E402
+from simassembly.policies.twobytwo import LearnedPosePolicy, load_network  # noqa: E402
+from simassembly.tasks import get_task  # noqa: E402
+from simassembly.train import TrainConfig, main, train  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("data")
+    np.savez(dataset_path(d, "bread", "train"), **build_dataset(get_task("bread"), "train", 3, n_points=128, progress=False))
+    return d
+
+
+@pytest.mark.parametrize("model", [SE3AssemblyConfig.tiny(), replace(TwoStepConfig.tiny(), joint=True),
+                                   replace(TwoStepConfig.tiny(), encoder="pointnet")])
+def test_every_architecture_trains_saves_and_loads_as_a_policy(data_dir, tmp_path, model):
+    info = train(TrainConfig(tasks=("bread",), name="m", steps=3, batch=2, threads=1, model=model), data_dir, tmp_path)
+    assert info["steps"] == 3
+    pol = LearnedPosePolicy("se3assembly", task="bread", checkpoint=tmp_path / "m.pt")
+    rng = np.random.default_rng(0)
+    pred = pol.predict(rng.normal(size=(200, 3)) * 0.05, rng.normal(size=(300, 3)) * 0.1)
+    assert np.allclose(pred.m_a[:3, :3] @ pred.m_a[:3, :3].T, np.eye(3), atol=1e-5)
+    card = (tmp_path / "m.md").read_text()
+    assert "--steps 3" in card and "3 steps" in card
+
+
+def test_step_budget_stops_at_the_step_count(data_dir, tmp_path):
+    info = train(TrainConfig(tasks=("bread",), name="s", steps=4, minutes=60, batch=2, threads=1,
+                             model=TwoStepConfig.tiny()), data_dir, tmp_path)
+    assert info["steps"] == 4 and info["train_minutes"] < 5
+
+
+def test_fine_tuning_starts_from_the_weights_and_adds_up_the_budget(data_dir, tmp_path):
+    base = TrainConfig(tasks=("bread",), name="base", steps=2, batch=2, threads=1, model=TwoStepConfig.tiny())
+    info0 = train(base, data_dir, tmp_path)
+    net0, _ = load_network(tmp_path / "base.pt")
+    ft = replace(base, name="ft", steps=1, lr=1e-9, init=str(tmp_path / "base.pt"))
+    info = train(ft, data_dir, tmp_path)
+    assert info["prior_steps"] == 2 and info["prior_minutes"] == pytest.approx(info0["train_minutes"])
+    net1, _ = load_network(tmp_path / "ft.pt")
+    # one step at a vanishing learning rate: the weights are the initial ones (float16 storage aside)
+    for (k, a), (_, b) in zip(net0.state_dict().items(), net1.state_dict().items(), strict=True):
+        assert torch.allclose(a, b, atol=2e-3), k
+    assert "in all" in (tmp_path / "ft.md").read_text()
+    with pytest.raises(ConfigError, match="differs"):
+        train(replace(ft, name="bad", model=replace(TwoStepConfig.tiny(), k=(8,))), data_dir, tmp_path)
+
+
+def test_cli_rejects_ablation_flags_for_the_baseline(capsys):
+    assert main(["--task", "bread", "--arch", "se3assembly", "--joint"]) == 2
+    assert "se3assembly takes none of" in capsys.readouterr().err
+    assert main(["--task", "bread", "--steps", "0"]) == 2
