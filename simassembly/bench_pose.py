@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import DEFAULT_DIR, build_dataset, dataset_path, load_dataset
+from .dataset import DEFAULT_DIR, build_dataset, check_digest, dataset_path, load_dataset
 from .errors import SimAssemblyError
 from .geometry import Symmetry
 from .metrics import pose_errors
@@ -43,11 +43,16 @@ def test_data(task_name: str, n_shapes: int, data_dir: Path) -> dict[str, np.nda
     task = get_task(task_name)
     path = dataset_path(data_dir, task.name, "test")
     data = load_dataset(path) if path.exists() else None
+    if data is not None:
+        try:
+            check_digest(data, task, path)
+        except SimAssemblyError:
+            data = None  # test data is a cache: rebuild it from the current shapes
     if data is None or len(data["shape_seed"]) < n_shapes:
         data = build_dataset(task, "test", n_shapes)
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(path, **data)
-    return {k: v[:n_shapes] for k, v in data.items()}
+    return {k: v[:n_shapes] if v.ndim else v for k, v in data.items()}
 
 
 def measure(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, checkpoint: str | None = None) -> dict:

@@ -38,6 +38,35 @@ MAX_DISCRETE = 8
 DEFAULT_DIR = Path("data")
 
 
+def shape_digest(task: TaskSpec) -> str:
+    """sha256 over what decides the shapes: the task file and the generator's source (its module, the
+    shared primitives and base). A dataset stores it, so data from since-changed shapes is noticed."""
+    import hashlib
+
+    from . import pairs
+
+    h = hashlib.sha256()
+    if task.path:
+        h.update(Path(task.path).read_bytes())
+    root = Path(pairs.__file__).parent
+    for name in (f"{task.generator}.py", "primitives.py", "base.py"):
+        f = root / name
+        if f.exists():
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def check_digest(data: dict[str, np.ndarray], task: TaskSpec, path: Path) -> bool:
+    """True when ``data`` was built from the task's current shapes (False if it predates digests)."""
+    if "shape_digest" not in data:
+        return False
+    if str(data["shape_digest"]) != shape_digest(task):
+        raise SimAssemblyError(f"dataset {path} was built from other {task.name} shapes (task file or generator changed "
+                               f"since); rebuild it with: python -m simassembly.dataset --task {task.name} --split "
+                               f"{'test' if 'test' in path.name else 'train'}")
+    return True
+
+
 def symmetry_arrays(sym: Symmetry) -> tuple[np.ndarray, np.ndarray, int]:
     """(axis (3,) or zeros, discrete (MAX_DISCRETE,3,3) padded with identity, number of discrete elements)."""
     axis = np.zeros(3) if sym.continuous_axis is None else np.asarray(sym.continuous_axis, float)
@@ -102,6 +131,7 @@ def build_dataset(task: TaskSpec, split: str, n_shapes: int, n_points: int = 102
         for k, v in sample.items():
             rows.setdefault(k, []).append(np.asarray(v))
     data = {k: np.stack(v) for k, v in rows.items()}
+    data["shape_digest"] = np.array(shape_digest(task))
     for k in list(data):
         if k.startswith(("full_cloud", "cam_cloud")):
             data[k] = data[k].astype(np.float32)

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .dataset import DEFAULT_DIR, dataset_path, load_dataset
+from .dataset import DEFAULT_DIR, check_digest, dataset_path, load_dataset
 from .errors import ConfigError, SimAssemblyError
 from .geometry import Symmetry, make_pose, random_rotation
 from .learning.models import arch_of, build_network
@@ -181,7 +181,10 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
         p = dataset_path(data_dir, t, "train")
         if not p.exists():
             raise SimAssemblyError(f"no dataset {p}; build it with: python -m simassembly.dataset --task {t}")
-        datas.append(load_dataset(p))
+        d = load_dataset(p)
+        if not check_digest(d, get_task(t), p):
+            print(f"warning: {p} predates shape digests; it cannot be checked against the current shapes", file=sys.stderr)
+        datas.append(d)
     # hold out the last shapes of each task (both of their samples)
     train_idx, val_idx, offset = [], [], 0
     full = PairSamples(datas)

@@ -64,3 +64,20 @@ def test_cli_rejects_ablation_flags_for_the_baseline(capsys):
     assert main(["--task", "bread", "--arch", "se3assembly", "--joint"]) == 2
     assert "se3assembly takes none of" in capsys.readouterr().err
     assert main(["--task", "bread", "--steps", "0"]) == 2
+
+
+def test_a_dataset_from_since_changed_shapes_is_refused(data_dir, tmp_path, monkeypatch):
+    """The dataset stores a digest of the task file and generator; training on stale data is an error."""
+    import shutil
+
+    from simassembly.errors import SimAssemblyError
+    from simassembly.tasks import tasks_dir
+
+    tasks = tmp_path / "tasks"
+    shutil.copytree(tasks_dir(), tasks)
+    f = tasks / "bread.toml"
+    f.write_text(f.read_text().replace("bread_width = [0.09, 0.11]", "bread_width = [0.08, 0.10]"))
+    monkeypatch.setenv("SIMASSEMBLY_TASKS_DIR", str(tasks))
+    cfg = TrainConfig(tasks=("bread",), name="x", steps=1, batch=2, threads=1, model=TwoStepConfig.tiny())
+    with pytest.raises(SimAssemblyError, match="other bread shapes.*python -m simassembly.dataset --task bread"):
+        train(cfg, data_dir, tmp_path)

@@ -1,7 +1,9 @@
 """Plug: a plug (A) into a wall socket (B).
 
 Shape (canonical assembled frame, metres): the wall is the plane y=0. B is a
-square socket plate ``socket_size`` (x and z, centred on x=z=0) and
+socket plate ``socket_size`` wide (x) and ``socket_aspect`` times as tall (z), centred on x=z=0 (a
+face plate, taller than wide as real ones are: a square plate left the in-plane turn to the hole
+pair alone, a few percent of the points a camera sees), and
 ``socket_thickness`` deep (y from 0 to the face at ``socket_face_y``;
 raised where needed to keep >= 3 mm behind the holes), with two rectangular
 blind holes at x = +-pin_spacing/2 whose section is the pin's plus
@@ -17,7 +19,8 @@ per side over the last 1.5 mm. B is static (fixed to the wall).
 Exact convex pieces: socket = back slab + 7 boxes round the holes; plug =
 body + 2 pins.
 
-Parameter keys ([lo, hi], metres): ``socket_size``, ``socket_thickness``,
+Parameter keys ([lo, hi], metres unless noted): ``socket_size``, ``socket_aspect`` (height / width, 1),
+``socket_thickness``,
 ``pin_thickness``, ``pin_width``, ``pin_length``, ``pin_spacing``
 (centre to centre), ``hole_clearance``, ``hole_extra_depth``,
 ``pin_chamfer``, ``body_width``, ``body_height``, ``body_length``,
@@ -48,6 +51,7 @@ from .primitives import box, chamfered_rect, difference, hull, prism, sample_par
 
 DEFAULTS: dict[str, tuple[float, float]] = {
     "socket_size": (0.070, 0.090),
+    "socket_aspect": (1.45, 1.75),
     "socket_thickness": (0.020, 0.030),
     "pin_thickness": (0.0020, 0.0025),
     "pin_width": (0.0060, 0.0070),
@@ -88,19 +92,20 @@ def generate(shape_seed: int, ranges: Mapping[str, Sequence[float]] | None = Non
     hd = L + p["hole_extra_depth"]
     ts = max(p["socket_thickness"], hd + BACK_MIN)
     s = 0.5 * S
+    h = s * p["socket_aspect"]  # half-height of the plate (z)
 
     # --- socket: plate minus two blind holes; exact boxes
-    plate = box([-s, 0.0, -s], [s, ts, s])
+    plate = box([-s, 0.0, -h], [s, ts, h])
     holes = [box([xc - hx, ts - hd, -hz], [xc + hx, ts + 0.01, hz]) for xc in (-o, o)]
     socket_mesh = difference(plate, holes)
     y0 = ts - hd
     cols = [-s, -o - hx, -o + hx, o - hx, o + hx, s]
-    pieces = [box([-s, 0.0, -s], [s, y0, s])]
+    pieces = [box([-s, 0.0, -h], [s, y0, h])]
     for i, (xa, xb) in enumerate(zip(cols[:-1], cols[1:], strict=False)):
         if i % 2 == 0:  # full-height column between holes
-            pieces.append(box([xa, y0, -s], [xb, ts, s]))
+            pieces.append(box([xa, y0, -h], [xb, ts, h]))
         else:  # above and below a hole
-            pieces += [box([xa, y0, -s], [xb, ts, -hz]), box([xa, y0, hz], [xb, ts, s])]
+            pieces += [box([xa, y0, -h], [xb, ts, -hz]), box([xa, y0, hz], [xb, ts, h])]
 
     # --- plug
     bw, bh, bl = p["body_width"], p["body_height"], p["body_length"]
