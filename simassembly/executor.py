@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 
 from .geometry import invert_pose
+from .insertion import guarded_insert
 from .planner import Plan, Segment
 from .scene import Scene
 
@@ -44,6 +45,7 @@ class ExecutionResult:
     phases_done: list[str] = field(default_factory=list)
     sim_time: float = 0.0  # [s] simulated
     wall_time: float = 0.0  # [s]
+    notes: list[str] = field(default_factory=list)  # e.g. what a search insertion did
 
 
 def min_jerk(s: np.ndarray | float) -> np.ndarray | float:
@@ -137,10 +139,22 @@ class Executor:
         T_tcp_a_held: np.ndarray | None = None
         z_before = 0.0
         tcp_z_before = 0.0
+        q_rest: np.ndarray | None = None  # where a search insertion left the arm (the plan's later q no longer apply)
         for seg in plan.segments:
             if seg.name == "lift":
                 z_before, tcp_z_before = float(s.data.xpos[s.body_a][2]), float(self._tcp_pose()[2, 3])
-            bad = self.run_segment(seg)
+            if q_rest is not None and seg.name == "retreat":
+                seg = self._rebased(seg, q_rest, plan)
+            if seg.name == "release" and plan.insertion is not None:
+                res.phases_done.append(seg.name)  # the search insertion released A itself
+                continue
+            if seg.name == "insert" and plan.insertion is not None:
+                release = next(x for x in plan.segments if x.name == "release")
+                out = guarded_insert(self, seg, plan.insertion, release)
+                bad, q_rest = out.unstable, out.q_end
+                res.notes.append(f"insertion: {out.note}")
+            else:
+                bad = self.run_segment(seg)
             if bad:
                 return self._finish(res, "unstable", f"{bad} during {seg.name}", t0)
             if seg.name == "close":
@@ -162,6 +176,17 @@ class Executor:
                     return self._finish(res, "dropped", f"A drifted {drift * 1000:.0f} mm in the hand during {seg.name}", t0)
             res.phases_done.append(seg.name)
         return self._finish(res, None, "", t0)
+
+    def _rebased(self, seg: Segment, q_rest: np.ndarray, plan: Plan) -> Segment:
+        """``retreat`` starting where the search insertion left the arm (a hold if no line solves)."""
+        if seg.name == "retreat":
+            T_now = self._tcp_pose()
+            T_back = T_now.copy()
+            T_back[:3, 3] -= 0.10 * T_now[:3, 2]  # back out along the approach, as the planned retreat does
+            line = plan.insertion.ik.solve_line(T_now, T_back, q_rest)
+            if line is not None:
+                return Segment(seg.name, line, seg.duration, seg.gripper_start, seg.gripper_end)
+        return Segment(seg.name, np.array([q_rest, q_rest]), seg.duration, seg.gripper_start, seg.gripper_end)
 
     def _finish(self, res: ExecutionResult, failure: str | None, detail: str, t0: float) -> ExecutionResult:
         res.failure, res.detail = failure, detail

@@ -25,6 +25,7 @@ import numpy as np
 
 from . import robot
 from .errors import PlanningError
+from .insertion import InsertionPlan
 from .geometry import axis_angle_to_matrix, make_pose, rot_z, rotation_angle
 from .pairs.base import ObjectPair
 from .tasks import TaskSpec
@@ -78,6 +79,8 @@ class Plan:
     grasp_width: float
     candidates_tried: int
     timings: dict[str, float] = field(default_factory=dict)
+    # set for tasks with a search insertion: the executor runs it in place of the "insert" segment
+    insertion: InsertionPlan | None = None
 
     @property
     def duration(self) -> float:
@@ -283,12 +286,16 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
         T_lift = _offset(T_grasp, np.array([0.0, 0.0, z_carry - T_grasp[2, 3]]))
         T_carry = T_pre_ins.copy()
         T_carry[2, 3] = z_carry
-        T_retreat = _offset(T_place, -cfg.retreat_distance * T_place[:3, 2])
+        # the pads slide back along the part as the fingers open (2F-85 arc): the TCP follows them forward
+        # during the release so they do not drag a seated part out of its place
+        swing = robot.pad_depth_for_opening(width) - robot.pad_depth_for_opening(min(width + cfg.release_margin, 0.085))
+        T_released = _offset(T_place, swing * T_place[:3, 2])
+        T_retreat = _offset(T_released, -cfg.retreat_distance * T_place[:3, 2])
         q_pre = ik.solve(T_pre, q_start)
         if q_pre is None:
             continue
         # straight TCP lines, each seeded from the end of the previous one
-        waypoints = [T_pre, T_grasp, T_lift, T_carry, T_pre_ins, T_place, T_retreat]
+        waypoints = [T_pre, T_grasp, T_lift, T_carry, T_pre_ins, T_place, T_released, T_retreat]
         lines: list[np.ndarray] = []
         for T0, T1 in zip(waypoints[:-1], waypoints[1:], strict=True):
             line = ik.solve_line(T0, T1, lines[-1][-1] if lines else q_pre)
@@ -303,7 +310,7 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
             lines.append(line)
         if len(lines) < len(waypoints) - 1:
             continue
-        approach, lift, transit, descend, insert, retreat = lines
+        approach, lift, transit, descend, insert, release, retreat = lines
         g_open = robot.ctrl_for_opening(min(width + cfg.grasp_open_margin, 0.085))
         # release only a little wider than A: the 2F-85's pads swing back along the approach axis as they
         # open, and a wide opening drags a seated part out with them
@@ -321,9 +328,13 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
                                             1.875 * turn / cfg.turn_speed), g_closed, g_closed),
             Segment("descend", descend, _line_duration(descend, dist(T_carry, T_pre_ins), cfg.approach_speed, cfg), g_closed, g_closed),
             Segment("insert", insert, _line_duration(insert, cfg.pre_insert_distance, cfg.insert_speed, cfg), g_closed, g_closed),
-            Segment("release", hold(insert[-1]), cfg.release_time, g_release, g_release),
+            Segment("release", release, cfg.release_time, g_closed, g_release),
             Segment("retreat", retreat, _line_duration(retreat, cfg.retreat_distance, cfg.approach_speed, cfg), g_release, g_release),
         ]
+        insertion = None
+        if task.insertion.search_radius > 0:
+            insertion = InsertionPlan(T_start=T_pre_ins, T_seat=T_place, axis=ins_world, radius=task.insertion.search_radius,
+                                      pitch=task.insertion.search_pitch, ik=ik, release_swing=swing)
         return Plan(segments=segs, T_a_tcp=T_a_tcp, T_world_tcp_grasp=T_grasp, T_world_tcp_place=T_place,
-                    grasp_width=width, candidates_tried=tried)
+                    grasp_width=width, candidates_tried=tried, insertion=insertion)
     raise PlanningError("unreachable", f"none of {tried} grasp candidates has a feasible IK path")

@@ -138,10 +138,13 @@ def _add_part_geoms(spec: mujoco.MjSpec, body: mujoco.MjsBody, part: Part, prefi
                   contype=0, conaffinity=0, group=1, density=0.0, material=f"{prefix}_mat")
     pieces = collision_parts(part)
     volumes = np.array([max(p.volume, 1e-12) for p in pieces])
+    friction = part.piece_friction if part.piece_friction is not None else [part.friction] * len(pieces)
     for i, piece in enumerate(pieces):
         _add_mesh(spec, f"{prefix}_col{i}", piece)
         g = body.add_geom(name=f"{prefix}_col{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"{prefix}_col{i}",
-                          group=3, rgba=[*part.rgba[:3], 0.3], friction=[part.friction, 0.005, 0.0001])
+                          group=3, rgba=[*part.rgba[:3], 0.3], friction=[friction[i], 0.005, 0.0001])
+        if part.piece_priority is not None:
+            g.priority = int(part.piece_priority[i])
         if dynamic:
             g.mass = float(part.mass * volumes[i] / volumes.sum())
         else:

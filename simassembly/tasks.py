@@ -73,6 +73,17 @@ class PhysicsSpec:
 
 
 @dataclass(frozen=True)
+class InsertionSpec:
+    """How A goes in. ``search_radius`` 0: the planned straight line, stiff. > 0: a compliant, guarded
+    insertion that, when A meets B's face short of the estimated seat, spirals in the plane normal to
+    the insertion axis (pitch ``search_pitch``, out to ``search_radius``, [m]) pressing lightly until A
+    drops in: the peg-in-hole search a real arm runs when the holes are tighter than its pose estimate."""
+
+    search_radius: float = 0.0  # [m]
+    search_pitch: float = 0.001  # [m]
+
+
+@dataclass(frozen=True)
 class TaskSpec:
     name: str
     description: str
@@ -84,6 +95,7 @@ class TaskSpec:
     initial_pose: InitialPoseSpec = field(default_factory=InitialPoseSpec)
     success: SuccessSpec = field(default_factory=SuccessSpec)
     physics: PhysicsSpec = field(default_factory=PhysicsSpec)
+    insertion: InsertionSpec = field(default_factory=InsertionSpec)
     path: Path | None = None
 
 
@@ -111,7 +123,7 @@ def load_task_file(path: Path) -> TaskSpec:
         raw = tomllib.loads(Path(path).read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError(f"{where}: cannot read task file: {exc}") from exc
-    allowed = {"name", "description", "generator", "mount", "shape", "split", "initial_pose", "success", "physics"}
+    allowed = {"name", "description", "generator", "mount", "shape", "split", "initial_pose", "success", "physics", "insertion"}
     extra = set(raw) - allowed
     if extra:
         raise ConfigError(f"{where}: unknown key {sorted(extra)[0]!r}; valid keys: {', '.join(sorted(allowed))}")
@@ -163,6 +175,15 @@ def load_task_file(path: Path) -> TaskSpec:
     noslip = phys.get("noslip_iterations", 0)
     if not isinstance(noslip, int) or not 0 <= noslip <= 100:
         raise ConfigError(f"{where}: physics.noslip_iterations = {noslip!r}: expected an integer in 0..100")
+    ins = dict(raw.get("insertion", {}))
+    known_ins = {"search_radius_mm", "search_pitch_mm"}
+    if set(ins) - known_ins:
+        raise ConfigError(f"{where}: insertion.{sorted(set(ins) - known_ins)[0]} is not a valid key; valid: {', '.join(sorted(known_ins))}")
+    for k, v in ins.items():
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not 0 <= v <= 50 or (k == "search_pitch_mm" and v <= 0):
+            raise ConfigError(f"{where}: insertion.{k} = {v!r}: expected a number of mm in 0..50 (pitch > 0)")
+    insertion = InsertionSpec(search_radius=float(ins.get("search_radius_mm", 0.0)) / 1000.0,
+                              search_pitch=float(ins.get("search_pitch_mm", 1.0)) / 1000.0)
     return TaskSpec(
         name=str(raw["name"]),
         description=str(raw.get("description", "")),
@@ -174,6 +195,7 @@ def load_task_file(path: Path) -> TaskSpec:
         initial_pose=InitialPoseSpec(**pose_kwargs),  # type: ignore[arg-type]
         success=success,
         physics=PhysicsSpec(noslip_iterations=noslip),
+        insertion=insertion,
         path=Path(path),
     )
 

@@ -164,7 +164,8 @@ def execute_prediction(setup: TrialSetup, policy_name: str, pred: PosePrediction
     t4 = time.perf_counter()
     chk = check_trial(scene, plan.grasp_width, check_config)
     timings["check"] = time.perf_counter() - t4
-    return result(chk.success, chk.failure, chk.detail, sim_time=ex.sim_time)
+    detail = "; ".join(x for x in (chk.detail, *run.notes) if x)
+    return result(chk.success, chk.failure, detail, sim_time=ex.sim_time)
 
 
 def run_trial(task: TaskSpec, policy: Policy, seed: int, split: str = "test",

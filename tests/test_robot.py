@@ -257,6 +257,10 @@ def test_opening_table_matches_kinematics():
         ids.set_gripper_qpos(data, q)
         mujoco.mj_kinematics(model, data)
         assert ids.pad_gap(model, data) == pytest.approx(gap, abs=2e-6)
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = data.site_xmat[ids.tcp_site].reshape(3, 3), data.site_xpos[ids.tcp_site]
+        pads_in_tcp = [T[:3, :3].T @ (data.geom_xpos[g] - T[:3, 3]) for g in ids.pad_geoms]
+        assert robot.pad_depth_for_opening(gap) == pytest.approx(np.mean(pads_in_tcp, axis=0)[2], abs=2e-5)
 
 
 def test_ctrl_for_opening_is_monotone_and_clamps():

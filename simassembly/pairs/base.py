@@ -35,7 +35,10 @@ class Part:
     ``collision``: convex pieces (each a watertight convex trimesh) that MuJoCo
     collides; ``None`` means "run CoACD on ``mesh``" (cached, see
     ``simassembly.pairs.collision``). ``mass`` [kg], ``friction``: sliding
-    friction coefficient, ``rgba`` colour.
+    friction coefficient, ``rgba`` colour. ``piece_friction``: one coefficient per
+    ``collision`` piece instead (e.g. a socket whose hole walls grip like contact
+    springs while its face is smooth plastic); MuJoCo takes the larger of two geoms',
+    unless ``piece_priority`` makes one piece's friction win its contacts.
     """
 
     name: str
@@ -44,6 +47,14 @@ class Part:
     friction: float = 0.8
     rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
     collision: tuple[trimesh.Trimesh, ...] | None = None
+    piece_friction: tuple[float, ...] | None = None
+    piece_priority: tuple[int, ...] | None = None  # MuJoCo geom priority: the higher one's friction wins a contact
+
+    def __post_init__(self) -> None:
+        for name in ("piece_friction", "piece_priority"):
+            v = getattr(self, name)
+            if v is not None and (self.collision is None or len(v) != len(self.collision)):
+                raise ValueError(f"part {self.name}: {name} needs one value per collision piece")
 
 
 @dataclass(frozen=True)

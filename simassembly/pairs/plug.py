@@ -16,8 +16,12 @@ long) along -y, flat in the xy plane (wide along x, so a turn about the
 pins' axis jams them), fully in the holes, their tips tapered by ``pin_chamfer``
 per side over the last 1.5 mm. B is static (fixed to the wall).
 
-Exact convex pieces: socket = back slab + 7 boxes round the holes; plug =
-body + 2 pins.
+Each hole has a counterbore ``LIP`` wider and ``FACE_LAYER`` deep (a lead-in), ``ENTRY_DEPTH`` of
+full clearance, then contact leaves above and below the pin (``LEAF_CLEARANCE`` per side, a
+``LEAF_RAMP`` lead-in) that hold a seated plug level as a receptacle's springs do. Exact convex pieces: socket = back slab + hole walls (7 boxes round the
+holes, friction 0.8) + a 1.5 mm face layer cut in a grid: smooth (0.35, and that friction decides its contacts) within
+``SMOOTH_MARGIN`` of the holes, where pin tips slide during a search insertion, ordinary (0.8) beyond,
+where the plug's body rests and holds it level once seated; plug = body + 2 pins (0.8).
 
 Parameter keys ([lo, hi], metres unless noted): ``socket_size``, ``socket_aspect`` (height / width, 1),
 ``socket_thickness``,
@@ -72,6 +76,15 @@ BACK_MIN = 0.003  # socket material behind the holes [m]
 PAD_HALF_LENGTH = 0.01875  # 2F-85 pad, half its 37.5 mm along the approach axis [m]
 PAD_ABOVE_BOTTOM = 0.005  # [m]
 PLUG_MASS, SOCKET_MASS = 0.06, 0.2  # [kg]
+# friction: the socket's smooth face layer (0.35, geom priority 1 so it decides every contact on the face:
+# pin tips slide over it in a search) and everything else at 0.8 (pins in the hole walls, plug on the table)
+FACE_FRICTION, GRIP_FRICTION = 0.35, 0.8
+FACE_LAYER = 0.0015  # [m]
+SMOOTH_MARGIN = 0.009  # [m] the smooth zone reaches this far beyond the holes (the search radius)
+LIP = 0.001  # [m] each hole's counterbore: this much wider than the hole, FACE_LAYER deep
+ENTRY_DEPTH = 0.003  # [m] of full hole clearance below the counterbore, before the contact leaves
+LEAF_CLEARANCE = 0.00005  # [m] per side between a leaf and the pin's flat face
+LEAF_RAMP = 0.0015  # [m] the leaves' lead-in
 
 
 def _pin(x_c: float, hx: float, hz: float, y_root: float, y_tip: float, chamfer: float) -> trimesh.Trimesh:
@@ -97,15 +110,49 @@ def generate(shape_seed: int, ranges: Mapping[str, Sequence[float]] | None = Non
     # --- socket: plate minus two blind holes; exact boxes
     plate = box([-s, 0.0, -h], [s, ts, h])
     holes = [box([xc - hx, ts - hd, -hz], [xc + hx, ts + 0.01, hz]) for xc in (-o, o)]
-    socket_mesh = difference(plate, holes)
+    holes += [box([xc - hx - LIP, ts - FACE_LAYER, -hz - LIP], [xc + hx + LIP, ts + 0.01, hz + LIP]) for xc in (-o, o)]
     y0 = ts - hd
+    # contact leaves: inside each hole, past the entry, the walls above and below close in to
+    # LEAF_CLEARANCE per side of the pin's flat faces (a receptacle's springs: they hold a seated
+    # plug level), with a lead-in ramp; the entry keeps the full hole clearance
+    yd = ts - FACE_LAYER - ENTRY_DEPTH
+    hz_t = min(pz + LEAF_CLEARANCE, hz)
+    leaves = []
+    for xc in (-o, o):
+        for sg in (-1, 1):
+            pts = [[xc + dx, y, sg * zz] for dx in (-hx, hx) for y, zz in
+                   ((y0, hz), (y0, hz_t), (yd - LEAF_RAMP, hz_t), (yd - LEAF_RAMP, hz), (yd, hz))]
+            leaves.append(hull(np.array(pts)))
+    socket_mesh = union([difference(plate, holes), *leaves])
     cols = [-s, -o - hx, -o + hx, o - hx, o + hx, s]
     pieces = [box([-s, 0.0, -h], [s, y0, h])]
+    friction, priority = [GRIP_FRICTION], [0]
+    yf = ts - FACE_LAYER
     for i, (xa, xb) in enumerate(zip(cols[:-1], cols[1:], strict=False)):
-        if i % 2 == 0:  # full-height column between holes
-            pieces.append(box([xa, y0, -h], [xb, ts, h]))
-        else:  # above and below a hole
-            pieces += [box([xa, y0, -h], [xb, ts, -hz]), box([xa, y0, hz], [xb, ts, h])]
+        spans = [(-h, h)] if i % 2 == 0 else [(-h, -hz), (hz, h)]  # column between holes / above and below a hole
+        pieces += [box([xa, y0, za], [xb, yf, zb]) for za, zb in spans]  # hole walls, at the plug's friction
+        friction += [GRIP_FRICTION] * len(spans)
+        priority += [0] * len(spans)
+    pieces += leaves
+    friction += [GRIP_FRICTION] * len(leaves)
+    priority += [0] * len(leaves)
+    # the face layer: smooth (its friction wins its contacts) where the pin tips slide during a search, the
+    # plate's ordinary face further out, where the plug's body rests and holds it level once seated
+    xin, zin = min(o + hx + SMOOTH_MARGIN, s), min(hz + SMOOTH_MARGIN, h)
+    lip_x = [xc + sg * (hx + LIP) for xc in (-o, o) for sg in (-1, 1)]
+    xs = sorted({-s, -xin, *cols[1:-1], *(x for x in lip_x if abs(x) < s), xin, s})
+    zs = sorted({-h, -zin, -hz - LIP, -hz, hz, hz + LIP, zin, h})
+    for xa, xb in zip(xs[:-1], xs[1:], strict=False):
+        for za, zb in zip(zs[:-1], zs[1:], strict=False):
+            xm, zm = 0.5 * (xa + xb), 0.5 * (za + zb)
+            if abs(zm) < hz and any(abs(xm - xc) < hx for xc in (-o, o)):
+                continue  # a hole
+            if abs(zm) < hz + LIP and any(abs(xm - xc) < hx + LIP for xc in (-o, o)):
+                continue  # the counterbore: an inserted pin bears on the gripping hole walls below it
+            smooth = abs(xm) < xin and abs(zm) < zin
+            pieces.append(box([xa, yf, za], [xb, ts, zb]))
+            friction.append(FACE_FRICTION if smooth else GRIP_FRICTION)
+            priority.append(1 if smooth else 0)
 
     # --- plug
     bw, bh, bl = p["body_width"], p["body_height"], p["body_length"]
@@ -121,8 +168,9 @@ def generate(shape_seed: int, ranges: Mapping[str, Sequence[float]] | None = Non
     return ObjectPair(
         task="plug",
         shape_seed=shape_seed,
-        a=Part("plug", plug_mesh, PLUG_MASS, 0.8, (0.12, 0.12, 0.13, 1.0), (body, *pins)),
-        b=Part("socket", socket_mesh, SOCKET_MASS, 0.8, (0.95, 0.95, 0.90, 1.0), tuple(pieces)),
+        a=Part("plug", plug_mesh, PLUG_MASS, GRIP_FRICTION, (0.12, 0.12, 0.13, 1.0), (body, *pins)),
+        b=Part("socket", socket_mesh, SOCKET_MASS, GRIP_FRICTION, (0.95, 0.95, 0.90, 1.0), tuple(pieces),
+               piece_friction=tuple(friction), piece_priority=tuple(priority)),
         symmetry_a=sym,
         symmetry_b=sym,
         grasps=(grasp,),

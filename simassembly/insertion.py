@@ -1,0 +1,251 @@
+"""Compliant, guarded insertion with a spiral search: the peg-in-hole routine a real arm runs.
+
+Used for tasks whose ``[insertion] search_radius_mm`` is > 0 (the plug: 0.3-0.6 mm hole clearance,
+far tighter than any pose estimate from depth cameras). The executor calls :func:`guarded_insert`
+in place of the planned straight ``insert`` segment. Sensing is the robot's own: joint encoders and
+forward kinematics, no simulator state about A or B.
+
+1. *Compliant*: the arm's joint servos are softened (kp times ``stiffness_scale``, kv times its
+   square root), so a position command beyond a contact becomes a bounded push (impedance control
+   through position servos) and A can slide into a chamfer.
+2. *Guarded straight move* along the planned line. If the TCP falls behind its command along the
+   insertion axis by ``contact_lag``, A has met something. Contact within ``seat_tolerance`` of the
+   estimated seat means seated; done.
+3. *Spiral search* otherwise: pressing ``preload`` beyond the contact depth (first in place for
+   ``press_time``), the TCP spirals out in the plane normal to the axis (Archimedean, pitch and
+   radius from the task) until the TCP advances ``entry_advance`` past the contact depth.
+4. *Push*: straight along the axis to ``overshoot`` beyond the estimated seat, stopping early
+   when the TCP stalls (``stall_lag`` behind). The entry counts only if the TCP went
+   ``verify_fraction`` of the contact-to-seat distance deeper (A tilting in the hand also lets the
+   TCP advance); otherwise it backs off to the spiral and searches on, up to ``max_false_entries``.
+5. The gripper opens while the arm still presses A home by ``release_preload``; then the command is
+   set to where the arm is (no force jump) and the stiffness restored.
+
+Distances [m], speeds [m/s], times [s].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:  # the executor imports this module; keep the import one-way at run time
+    from .executor import Executor
+    from .planner import IKSolver, Segment
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    stiffness_scale: float = 0.2
+    contact_lag: float = 0.0015
+    seat_tolerance: float = 0.0015
+    preload: float = 0.002
+    entry_advance: float = 0.0015
+    speed: float = 0.01
+    ik_every: int = 4  # control ticks per IK solve; joints interpolated in between
+    push_speed: float = 0.01
+    overshoot: float = 0.004
+    stall_lag: float = 0.003
+    press_time: float = 0.3
+    release_preload: float = 0.0
+    verify_fraction: float = 0.75  # an entry counts when the push then goes this fraction of contact-to-seat deeper
+    max_false_entries: int = 6  # each failed push shoves A back in the hand a little: give up before it slips away
+
+
+@dataclass
+class InsertionPlan:
+    """What the search needs from the planner: the line it replaces and an IK solver for the task."""
+
+    T_start: np.ndarray  # TCP at the pre-insert pose (world)
+    T_seat: np.ndarray  # TCP at the estimated seat (world)
+    axis: np.ndarray  # unit insertion direction (world)
+    radius: float
+    pitch: float
+    ik: IKSolver
+    release_swing: float = 0.0  # [m] the TCP follows the pads forward by this while they open
+    config: SearchConfig = SearchConfig()
+
+
+@dataclass
+class InsertionOutcome:
+    unstable: str | None  # a reason when physics blew up, else None
+    note: str  # what the routine did, for the trial's detail
+    q_end: np.ndarray  # arm joints [rad] the command rests at
+
+
+def _basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors spanning the plane normal to ``axis``."""
+    helper = np.array([0.0, 0.0, 1.0]) if abs(axis[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    u = np.cross(axis, helper)
+    u /= np.linalg.norm(u)
+    return u, np.cross(axis, u)
+
+
+class _Compliance:
+    """Soften the arm servos inside a ``with`` block, restoring them on exit whatever happens."""
+
+    def __init__(self, ex: Executor, scale: float) -> None:
+        self.m, self.ids, self.scale = ex.scene.model, ex.scene.robot_ids.arm_actuators, scale
+
+    def __enter__(self) -> None:
+        self.gain = self.m.actuator_gainprm[self.ids, 0].copy()
+        self.bias = self.m.actuator_biasprm[self.ids].copy()
+        self.m.actuator_gainprm[self.ids, 0] = self.gain * self.scale
+        self.m.actuator_biasprm[self.ids, 1] = self.bias[:, 1] * self.scale
+        self.m.actuator_biasprm[self.ids, 2] = self.bias[:, 2] * math.sqrt(self.scale)
+
+    def __exit__(self, *exc: object) -> None:
+        self.m.actuator_gainprm[self.ids, 0] = self.gain
+        self.m.actuator_biasprm[self.ids] = self.bias
+
+
+def guarded_insert(ex: Executor, seg: Segment, plan: InsertionPlan, release: Segment) -> InsertionOutcome:
+    """Run the insertion in closed loop (see the module docstring); ``seg`` is the planned straight line,
+    ``release`` the planned gripper opening, done here while still pressing A home (the 2F-85's pads
+    swing back as they open and would otherwise tilt a seated part out)."""
+    from .executor import min_jerk, segment_setpoint
+
+    cfg, axis, dt = plan.config, np.asarray(plan.axis, float), ex.cfg.control_dt
+    s = ex.scene
+    g = seg.gripper_end
+    arm = s.robot_ids.arm_qpos_adr
+    tcp = lambda: ex._tcp_pose()[:3, 3]  # noqa: E731 - measured (forward kinematics of the encoders)
+    a0, a_seat = float(axis @ plan.T_start[:3, 3]), float(axis @ plan.T_seat[:3, 3])
+
+    def settle_here(note: str) -> InsertionOutcome:
+        # open the gripper while pressing A home by ``release_preload`` (compliant, so a bounded push)
+        T = ex._tcp_pose()
+        T[:3, 3] += cfg.release_preload * axis
+        q_press = plan.ik.solve(T, s.data.qpos[arm].copy())
+        if q_press is None:
+            q_press = s.data.qpos[arm].copy()
+        T[:3, 3] += plan.release_swing * T[:3, 2]
+        q_open = plan.ik.solve(T, q_press)
+        if q_open is None:
+            q_open = q_press
+        n_rel = max(1, int(math.ceil(release.duration / dt)))
+        for k in range(1, n_rel + 1):
+            x = float(min_jerk(k / n_rel))
+            bad = ex.step(q_press + x * (q_open - q_press), release.gripper_start + x * (release.gripper_end - release.gripper_start))
+            if bad:
+                return InsertionOutcome(bad, note, q_press)
+        # then command where the arm is, so restoring the stiffness adds no force
+        q = s.data.qpos[arm].copy()
+        for _ in range(10):
+            bad = ex.step(q, release.gripper_end)
+            if bad:
+                return InsertionOutcome(bad, note, q)
+        return InsertionOutcome(None, note, q)
+
+    def drive(T_goal: np.ndarray, q_from: np.ndarray, speed: float, stop) -> tuple[str | None, str | None, np.ndarray]:
+        """Move the TCP on a straight line to ``T_goal`` at ``speed``, IK every ``ik_every`` ticks;
+        ``stop(tick)`` returns a reason to end early. Returns (unstable, stop reason, last command)."""
+        p0 = tcp()
+        dist = float(np.linalg.norm(T_goal[:3, 3] - p0))
+        n = max(1, int(math.ceil(dist / (speed * dt * cfg.ik_every))))
+        q_a = q_from
+        for i in range(1, n + 1):
+            T = T_goal.copy()
+            T[:3, 3] = p0 + (i / n) * (T_goal[:3, 3] - p0)
+            q_b = plan.ik.solve(T, q_a)
+            if q_b is None:
+                return None, "ik", q_a
+            for j in range(1, cfg.ik_every + 1):
+                q = q_a + (j / cfg.ik_every) * (q_b - q_a)
+                bad = ex.step(q, g)
+                if bad:
+                    return bad, None, q
+                why = stop(float(axis @ (p0 + (i - 1 + j / cfg.ik_every) / n * (T_goal[:3, 3] - p0))))
+                if why:
+                    return None, why, q
+            q_a = q_b
+        return None, None, q_a
+
+    with _Compliance(ex, cfg.stiffness_scale):
+        # --- 2. guarded straight move along the planned line
+        n = max(1, int(math.ceil(seg.duration / dt)))
+        contact = None
+        for k in range(1, n + 1):
+            q, qd, _ = segment_setpoint(seg, k * dt)
+            bad = ex.step(q, g, qd)
+            if bad:
+                return InsertionOutcome(bad, "unstable on the way in", q)
+            cmd_axial = a0 + float(min_jerk(min(k * dt / seg.duration, 1.0))) * (a_seat - a0)
+            if cmd_axial - float(axis @ tcp()) > cfg.contact_lag:
+                contact = tcp()
+                break
+        if contact is None:
+            return settle_here("straight in, no contact before the seat")
+        d_c = float(axis @ contact)
+        if a_seat - d_c < cfg.seat_tolerance:
+            return settle_here(f"seated on the straight line ({1000 * (a_seat - d_c):.1f} mm short of the estimate)")
+
+        # --- 3. press where it touched (the tips may be in the chamfer already), then spiral in the
+        # plane normal to the axis, pressing lightly; 4. on an entry, push home and verify the depth
+        u, v = _basis(axis)
+        R = plan.T_seat[:3, :3]
+        centre = contact + cfg.preload * axis
+        depth_needed = cfg.verify_fraction * (a_seat - d_c)  # A's travel from touching to seated, roughly
+        stall = lambda cmd_axial: "stall" if cmd_axial - float(axis @ tcp()) > cfg.stall_lag else None  # noqa: E731
+        theta, r, t_search, false_entries = 0.0, 0.0, 0.0, 0
+        q_a = s.data.qpos[arm].copy()
+        step_len = cfg.speed * dt * cfg.ik_every
+
+        def pose_at(radius: float, angle: float) -> np.ndarray:
+            T = np.eye(4)
+            T[:3, :3] = R
+            T[:3, 3] = centre + radius * (math.cos(angle) * u + math.sin(angle) * v)
+            return T
+
+        press_ticks = int(round(cfg.press_time / (dt * cfg.ik_every)))
+        k = 0
+        while r <= plan.radius:
+            if k >= press_ticks:  # after the press, move along the spiral
+                theta += step_len / max(r, 0.5 * plan.pitch)
+                r = plan.pitch * theta / (2 * math.pi)
+            k += 1
+            q_b = plan.ik.solve(pose_at(r, theta), q_a)
+            if q_b is None:
+                break
+            entered = False
+            for j in range(1, cfg.ik_every + 1):
+                bad = ex.step(q_a + (j / cfg.ik_every) * (q_b - q_a), g)
+                t_search += dt
+                if bad:
+                    return InsertionOutcome(bad, "unstable during the search", q_b)
+                if float(axis @ tcp()) > d_c + cfg.entry_advance:
+                    entered = True
+                    break
+            q_a = q_b
+            if not entered:
+                continue
+            # push home along the axis, stopping when the TCP stalls
+            here = tcp()
+            T_goal = pose_at(0.0, 0.0)
+            T_goal[:3, 3] = here + (a_seat + cfg.overshoot - float(axis @ here)) * axis
+            bad, why, _ = drive(T_goal, s.data.qpos[arm].copy(), cfg.push_speed, stall)
+            if bad:
+                return InsertionOutcome(bad, "unstable while pushing", s.data.qpos[arm].copy())
+            advance = float(axis @ tcp()) - d_c
+            if advance >= depth_needed:
+                home = "stalled (home)" if why == "stall" else "no IK to push further" if why == "ik" else "reached the push target"
+                return settle_here(f"in after {t_search:.1f} s of search at {1000 * r:.1f} mm from the contact point "
+                                   f"({false_entries} false entries); push {home}, {1000 * advance:.1f} mm past the contact")
+            # a false entry (A tilted in the hand, a tip caught in a chamfer): back off, go on searching
+            false_entries += 1
+            if false_entries > cfg.max_false_entries:
+                break
+            back = pose_at(r, theta)
+            q_back = plan.ik.solve(back, s.data.qpos[arm].copy())
+            if q_back is None:
+                break
+            for _ in range(int(round(0.2 / dt))):
+                bad = ex.step(q_back, g)
+                if bad:
+                    return InsertionOutcome(bad, "unstable backing off", q_back)
+            q_a = q_back
+        return settle_here(f"search found no opening within {1000 * r:.1f} mm ({t_search:.1f} s, {false_entries} false entries)"
+                           + (": gave up, A would slip in the hand" if false_entries > cfg.max_false_entries else ""))

@@ -1,0 +1,61 @@
+"""The compliant search insertion (plug): it finds holes a few mm off the estimate, and only those."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from simassembly.errors import ConfigError
+from simassembly.geometry import invert_pose, make_pose
+from simassembly.policies.base import Policy, PosePrediction
+from simassembly.tasks import InsertionSpec, get_task, load_task_file
+from simassembly.trial import run_trial
+
+pytestmark = pytest.mark.slow
+
+
+class SocketOffPolicy(Policy):
+    """Reports A exactly and B shifted by ``offset`` [m] (world frame)."""
+
+    name = "socket-off"
+    uses_ground_truth = True
+
+    def __init__(self, offset):
+        self.offset = offset
+
+    def observe_ground_truth(self, truth):
+        self.truth = truth
+
+    def predict(self, cloud_a, cloud_b):
+        Tb = make_pose(translation=self.offset) @ self.truth.T_world_b
+        return PosePrediction(m_a=invert_pose(self.truth.T_world_a), m_b=invert_pose(Tb))
+
+
+def test_search_finds_a_hole_the_straight_insertion_misses():
+    task = get_task("plug")
+    assert task.insertion.search_radius > 0
+    off = [0.0, 0.003, -0.003]  # 4.2 mm in the wall plane: far more than the 0.3-0.6 mm hole clearance
+    with_search = run_trial(task, SocketOffPolicy(off), seed=2)
+    assert with_search.success, with_search.detail
+    assert "search" in with_search.detail and "push" in with_search.detail
+    straight = run_trial(dataclasses.replace(task, insertion=InsertionSpec()), SocketOffPolicy(off), seed=2)
+    assert not straight.success and straight.failure == "pins_not_inserted", straight.detail
+
+
+def test_search_gives_up_beyond_its_radius():
+    task = get_task("plug")
+    r = run_trial(task, SocketOffPolicy([0.0, 0.0, -0.02]), seed=2)  # 20 mm: outside the 9 mm search
+    assert not r.success and r.failure == "pins_not_inserted"
+    assert "found no opening" in r.detail
+
+
+def test_insertion_section_is_validated(tmp_path):
+    src = get_task("plug").path.read_text()
+    bad = tmp_path / "plug.toml"
+    bad.write_text(src.replace("search_pitch_mm = 0.8", "search_pitch_mm = 0.8\nspeed = 3"))
+    with pytest.raises(ConfigError, match="insertion.speed.*search_pitch_mm, search_radius_mm"):
+        load_task_file(bad)
+    bad.write_text(src.replace("search_pitch_mm = 0.8", "search_pitch_mm = 0"))
+    with pytest.raises(ConfigError, match="search_pitch_mm = 0"):
+        load_task_file(bad)
