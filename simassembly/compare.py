@@ -264,6 +264,36 @@ def pose_markdown(rows: list[dict], policies: list[str], tasks: list[str]) -> st
     return "\n\n".join(parts)
 
 
+def observations(rrows: list[dict], prows: list[dict], tasks: list[str], reference: str = "twobytwo-matched") -> list[str]:
+    """Plain statements read off the tables: the best learned policy per task, and every task where a
+    comparison policy beats the matched-budget 2BY2 network (so a table that favours another design says so)."""
+    learned = [r for r in rrows if r["policy"] in learned_names()]
+    out = []
+    if not learned:
+        return out
+    cam = {(r["policy"], r["task"]): r for r in prows if r["clouds"] == "cam" and r["object"] == "mean"}
+    for t in tasks:
+        best = max(r[t] for r in learned)
+        names = [r["policy"] for r in learned if r[t] == best]
+        out.append(f"{t}: most robot successes {best} by {', '.join(names)}.")
+    ref = next((r for r in learned if r["policy"] == reference), None)
+    if ref is None:
+        return out
+    for r in learned:
+        if r["policy"] in (reference, "twobytwo"):
+            continue
+        wins = [t for t in tasks if r[t] > ref[t]]
+        if wins:
+            out.append(f"`{r['policy']}` beats `{reference}` in robot successes on {', '.join(wins)} "
+                       f"({', '.join(f'{r[t]} vs {ref[t]}' for t in wins)}).")
+        pose_wins = [t for t in tasks if (r["policy"], t) in cam and (reference, t) in cam
+                     and cam[r["policy"], t]["rmse_r_deg"] < cam[reference, t]["rmse_r_deg"]
+                     and cam[r["policy"], t]["rmse_t"] < cam[reference, t]["rmse_t"]]
+        if pose_wins:
+            out.append(f"`{r['policy']}` has lower camera-cloud RMSE(T) and RMSE(R) than `{reference}` on {', '.join(pose_wins)}.")
+    return out
+
+
 def write_csv(path: Path, rows: list[dict]) -> None:
     if not rows:
         path.write_text("")
@@ -391,6 +421,10 @@ distance (CD, mean squared nearest distance both ways) between the cloud moved b
 true pose. Per-object (A, B) figures and latency are in `pose.csv`.
 
 {pose_md}
+
+## Read off the tables
+
+{chr(10).join('- ' + x for x in observations(rrows, prow, tasks)) or '- (no learned policy)'}
 
 ## Training budgets (steps, wall minutes on this machine's CPU)
 

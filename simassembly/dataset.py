@@ -39,20 +39,20 @@ DEFAULT_DIR = Path("data")
 
 
 def shape_digest(task: TaskSpec) -> str:
-    """sha256 over what decides the shapes: the task file and the generator's source (its module, the
-    shared primitives and base). A dataset stores it, so data from since-changed shapes is noticed."""
+    """sha256 of what decides a dataset's clouds: the task's shape ranges, mount and initial-pose ranges,
+    and the meshes of the first train and test shapes (so a generator change is noticed, a comment edit
+    or a physics-only change is not). A dataset stores it; data from since-changed shapes is refused."""
     import hashlib
-
-    from . import pairs
+    import json
 
     h = hashlib.sha256()
-    if task.path:
-        h.update(Path(task.path).read_bytes())
-    root = Path(pairs.__file__).parent
-    for name in (f"{task.generator}.py", "primitives.py", "base.py"):
-        f = root / name
-        if f.exists():
-            h.update(f.read_bytes())
+    h.update(json.dumps({"shape": {k: list(v) for k, v in sorted(task.shape_ranges.items())}, "mount": task.mount,
+                         "initial_pose": repr(task.initial_pose)}, sort_keys=True).encode())
+    for seed in (task.train_seeds[0], task.test_seeds[0]):
+        pair = generate_pair(task.name, task.generator, seed, task.shape_ranges)
+        for part in (pair.a, pair.b):
+            h.update(np.round(np.asarray(part.mesh.vertices, float), 9).tobytes())
+            h.update(np.asarray(part.mesh.faces, np.int64).tobytes())
     return h.hexdigest()
 
 

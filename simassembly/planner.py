@@ -25,8 +25,8 @@ import numpy as np
 
 from . import robot
 from .errors import PlanningError
-from .insertion import InsertionPlan
 from .geometry import axis_angle_to_matrix, make_pose, rot_z, rotation_angle
+from .insertion import InsertionPlan
 from .pairs.base import ObjectPair
 from .tasks import TaskSpec
 

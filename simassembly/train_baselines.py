@@ -33,16 +33,14 @@ _COST = {"twobytwo-matched": 56, "twobytwo-joint": 52, "twobytwo-single-scale": 
          "twobytwo-dgcnn": 29, "twobytwo-pointnet": 4}
 
 
+#: Branch A's translation head per task, as in the shipped ``policies/twobytwo/<task>.pt`` (their model cards
+#: say why: where A goes is a fact of B's canonical geometry, which the canonical head reads directly)
+A_TRANSLATION = {"cup": "equivariant", "flower": "equivariant", "bread": "canonical", "plug": "canonical"}
+
+
 def shipped_a_translation(task: str) -> str:
-    """Branch A's translation head of the shipped ``policies/twobytwo/<task>.pt`` (equivariant if none)."""
-    import torch
-
-    from .policies.twobytwo import CHECKPOINT_DIR
-
-    p = CHECKPOINT_DIR / f"{task}.pt"
-    if not p.exists():
-        return "equivariant"
-    return torch.load(p, map_location="cpu", weights_only=False)["model_config"].get("a_translation", "equivariant")
+    """Branch A's translation head of the shipped network for ``task`` (:data:`A_TRANSLATION`)."""
+    return A_TRANSLATION.get(task, "equivariant")
 
 
 def job_argv(policy: str, task: str, steps: int, minutes: float) -> list[str]:

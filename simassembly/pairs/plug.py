@@ -18,8 +18,10 @@ per side over the last 1.5 mm. B is static (fixed to the wall).
 
 Each hole has a counterbore ``LIP`` wider and ``FACE_LAYER`` deep (a lead-in), ``ENTRY_DEPTH`` of
 full clearance, then contact leaves above and below the pin (``LEAF_CLEARANCE`` per side, a
-``LEAF_RAMP`` lead-in) that hold a seated plug level as a receptacle's springs do. Exact convex pieces: socket = back slab + hole walls (7 boxes round the
-holes, friction 0.8) + a 1.5 mm face layer cut in a grid: smooth (0.35, and that friction decides its contacts) within
+``LEAF_RAMP`` lead-in) that hold a seated plug level as a receptacle's springs do.
+
+Exact convex pieces: socket = back slab + hole walls (7 boxes round the holes, friction 0.8) +
+the leaves + a 1.5 mm face layer cut in a grid: smooth (0.35, and that friction decides its contacts) within
 ``SMOOTH_MARGIN`` of the holes, where pin tips slide during a search insertion, ordinary (0.8) beyond,
 where the plug's body rests and holds it level once seated; plug = body + 2 pins (0.8).
 
