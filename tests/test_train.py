@@ -81,3 +81,25 @@ def test_a_dataset_from_since_changed_shapes_is_refused(data_dir, tmp_path, monk
     cfg = TrainConfig(tasks=("bread",), name="x", steps=1, batch=2, threads=1, model=TwoStepConfig.tiny())
     with pytest.raises(SimAssemblyError, match="other bread shapes.*python -m simassembly.dataset --task bread"):
         train(cfg, data_dir, tmp_path)
+
+
+def test_comparison_set_flags_change_one_thing_each(capsys):
+    """Every comparison policy trains with its own switch, the shared step budget and the task's Branch A head."""
+    from simassembly.policies.twobytwo import LEARNED, checkpoint_dir
+    from simassembly.train import model_config
+    from simassembly.train_baselines import job_argv
+    from simassembly.train_baselines import main as tb_main
+
+    seen = set()
+    for pol in LEARNED:
+        if pol == "twobytwo":
+            continue
+        argv = job_argv(pol, "bread", 600, 30)
+        assert argv[argv.index("--steps") + 1] == "600" and argv[argv.index("--out") + 1] == str(checkpoint_dir(pol))
+        out = argv.index("--out")
+        seen.add(tuple(argv[:out] + argv[out + 2:]))  # all but the folder
+        if pol != "se3assembly":
+            assert argv[argv.index("--a-translation") + 1] == "canonical"  # bread's shipped head
+    assert len(seen) == len(LEARNED) - 1  # no two policies train the same network
+    assert model_config("twostep", encoder="pointnet").encoder == "pointnet"
+    assert tb_main(["--policies", "nope"]) == 2 and "nope" in capsys.readouterr().err
