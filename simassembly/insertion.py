@@ -17,7 +17,9 @@ forward kinematics, no simulator state about A or B.
 4. *Push*: straight along the axis to ``overshoot`` beyond the estimated seat, stopping early
    when the TCP stalls (``stall_lag`` behind). The entry counts only if the TCP went
    ``verify_fraction`` of the contact-to-seat distance deeper (A tilting in the hand also lets the
-   TCP advance); otherwise it backs off to the spiral and searches on, up to ``max_false_entries``.
+   TCP advance). A stall with the tips well inside (``jam_advance``) is a jam from the estimate's turn
+   about the axis: the TCP rocks about the axis by ``roll_steps_deg`` in turn, pushing after each.
+   Otherwise it backs off to the spiral and searches on, up to ``max_false_entries``.
 5. The gripper opens while the arm still presses A home by ``release_preload``; then the command is
    set to where the arm is (no force jump) and the stiffness restored.
 
@@ -47,11 +49,15 @@ class SearchConfig:
     speed: float = 0.01
     ik_every: int = 4  # control ticks per IK solve; joints interpolated in between
     push_speed: float = 0.01
-    overshoot: float = 0.004
+    overshoot: float = 0.010  # [m] the push goes up to this beyond the estimated seat (a stall stops it first)
     stall_lag: float = 0.003
     press_time: float = 0.3
     release_preload: float = 0.0
     verify_fraction: float = 0.75  # an entry counts when the push then goes this fraction of contact-to-seat deeper
+    jam_advance: float = 0.004  # [m] past the contact: the tips are in the holes; a stall beyond is a jam
+    home_margin: float = 0.002  # [m] a stall this far beyond the estimated seat is home: no rocking
+    rock_gain: float = 0.0005  # [m] a turn that goes this much deeper is kept as the best
+    roll_steps_deg: tuple[float, ...] = (2.0, -2.0, 4.0, -4.0, 6.0, -6.0)
     max_false_entries: int = 6  # each failed push shoves A back in the hand a little: give up before it slips away
 
 
@@ -200,6 +206,27 @@ def guarded_insert(ex: Executor, seg: Segment, plan: InsertionPlan, release: Seg
             T[:3, 3] = centre + radius * (math.cos(angle) * u + math.sin(angle) * v)
             return T
 
+        def roll_and_push(angle: float, R0: np.ndarray) -> tuple[str | None, str | None]:
+            """Turn the TCP by ``angle`` about the insertion axis (over ``press_time``), then push home."""
+            c, sn = math.cos(angle), math.sin(angle)
+            K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+            R_turn = np.eye(3) + sn * K + (1 - c) * K @ K  # Rodrigues
+            T = np.eye(4)
+            T[:3, :3] = R_turn @ R0
+            T[:3, 3] = tcp()
+            q0 = s.data.qpos[arm].copy()
+            q1 = plan.ik.solve(T, q0)
+            if q1 is None:
+                return None, "ik"
+            n = max(1, int(round(cfg.press_time / dt)))
+            for k in range(1, n + 1):
+                bad = ex.step(q0 + (k / n) * (q1 - q0), g)
+                if bad:
+                    return bad, None
+            T[:3, 3] = tcp() + (a_seat + cfg.overshoot - float(axis @ tcp())) * axis
+            bad, why, _ = drive(T, q1, cfg.push_speed, stall)
+            return bad, why
+
         press_ticks = int(round(cfg.press_time / (dt * cfg.ik_every)))
         k = 0
         while r <= plan.radius:
@@ -227,13 +254,32 @@ def guarded_insert(ex: Executor, seg: Segment, plan: InsertionPlan, release: Seg
             T_goal = pose_at(0.0, 0.0)
             T_goal[:3, 3] = here + (a_seat + cfg.overshoot - float(axis @ here)) * axis
             bad, why, _ = drive(T_goal, s.data.qpos[arm].copy(), cfg.push_speed, stall)
+            R = plan.T_seat[:3, :3]
             if bad:
                 return InsertionOutcome(bad, "unstable while pushing", s.data.qpos[arm].copy())
             advance = float(axis @ tcp()) - d_c
+            rolled = ""
+            if cfg.jam_advance <= advance < (a_seat - d_c) + cfg.home_margin:
+                # in the holes, stalled short of where the estimate puts the seat (which may itself be off):
+                # rock about the axis while pushing, keeping whatever turn goes deepest
+                best, best_deg = advance, 0.0
+                for deg in cfg.roll_steps_deg:
+                    bad, why = roll_and_push(math.radians(deg), R)
+                    if bad:
+                        return InsertionOutcome(bad, "unstable while rocking", s.data.qpos[arm].copy())
+                    advance = float(axis @ tcp()) - d_c
+                    if advance > best + cfg.rock_gain:
+                        best, best_deg = advance, deg
+                if best_deg != cfg.roll_steps_deg[-1]:  # end at the turn that went deepest
+                    bad, why = roll_and_push(math.radians(best_deg), R)
+                    if bad:
+                        return InsertionOutcome(bad, "unstable while rocking", s.data.qpos[arm].copy())
+                advance = float(axis @ tcp()) - d_c
+                rolled = f", rocked (deepest at {best_deg:+.0f} deg about the axis)"
             if advance >= depth_needed:
                 home = "stalled (home)" if why == "stall" else "no IK to push further" if why == "ik" else "reached the push target"
                 return settle_here(f"in after {t_search:.1f} s of search at {1000 * r:.1f} mm from the contact point "
-                                   f"({false_entries} false entries); push {home}, {1000 * advance:.1f} mm past the contact")
+                                   f"({false_entries} false entries); push {home}{rolled}, {1000 * advance:.1f} mm past the contact")
             # a false entry (A tilted in the hand, a tip caught in a chamfer): back off, go on searching
             false_entries += 1
             if false_entries > cfg.max_false_entries:
