@@ -46,8 +46,10 @@ def test_search_finds_a_hole_the_straight_insertion_misses():
 def test_search_gives_up_beyond_its_radius():
     task = get_task("plug")
     r = run_trial(task, SocketOffPolicy([0.0, 0.0, -0.02]), seed=2)  # 20 mm: outside the 9 mm search
-    assert not r.success and r.failure == "pins_not_inserted"
-    assert "found no opening" in r.detail
+    # it either gives up on the face, or its pushes on false entries shove A out of the hand: never a success
+    assert not r.success and r.failure in ("pins_not_inserted", "dropped"), r.detail
+    if r.failure == "pins_not_inserted":
+        assert "found no opening" in r.detail
 
 
 def test_insertion_section_is_validated(tmp_path):
