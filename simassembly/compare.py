@@ -96,7 +96,11 @@ def training_budget(policy: str, task: str) -> str:
     import torch
 
     info = torch.load(p, map_location="cpu", weights_only=False).get("info", {})
-    return f"{info.get('steps', '?')} steps, {info.get('train_minutes', float('nan')):.1f} min"
+    steps, minutes = info.get("steps", 0), info.get("train_minutes", float("nan"))
+    if info.get("init"):  # fine-tuned: count the training it started from too
+        return (f"{steps + info.get('prior_steps', 0)} steps, {minutes + info.get('prior_minutes', 0.0):.1f} min "
+                f"(fine-tuned {steps} steps on a {info.get('prior_steps', 0)}-step start)")
+    return f"{steps} steps, {minutes:.1f} min"
 
 
 # ------------------------------------------------------------------------------------------- cache
