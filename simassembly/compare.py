@@ -42,6 +42,7 @@ REFERENCE_POLICIES = ("oracle",)
 PAPER_ROBOT = {"twobytwo": {"cup": 8, "flower": 10, "bread": 6, "plug": 7},
                "se3assembly": {"cup": 2, "flower": 4, "bread": 1, "plug": 2}}
 RECOMPUTE_CHOICES = ("robot", "pose", "all")
+STATS = {"robot_run": 0, "robot_total": 0, "pose_run": 0, "pose_total": 0}  # what this invocation computed
 
 
 # ------------------------------------------------------------------------------------------- policies
@@ -172,6 +173,7 @@ def run_robot(policies: list[str], tasks: list[str], seed: int, trials: int, wor
     finally:
         if bar is not None:
             bar.close()
+    STATS["robot_run"], STATS["robot_total"] = len(jobs), len(done) * len(seeds)
     return {k: [v[s] for s in seeds] for k, v in done.items()}
 
 
@@ -191,7 +193,9 @@ def run_pose(policies: list[str], tasks: list[str], shapes: int, data_dir: Path,
                 print(f"pose benchmark: {pol} on {t}", file=sys.stderr)
                 entry = {"result": measure(t, pol, shapes, data_dir)}
                 cache.store("pose", pol, t, key, **entry)
+                STATS["pose_run"] += 1
             out[pol, t] = entry["result"]
+    STATS["pose_total"] = len(out)
     return out
 
 
@@ -366,6 +370,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     a = parse(argv)
+    STATS.update(robot_run=0, robot_total=0, pose_run=0, pose_total=0)
     cmd = "python -m simassembly.compare " + " ".join(sys.argv[1:] if argv is None else argv)
     try:
         tasks = [get_task(t.strip()).name for t in a.tasks.split(",") if t.strip()]
@@ -410,7 +415,9 @@ def main(argv: list[str] | None = None) -> int:
 Command: `{cmd}`
 Commit: `{git_commit()}`
 Date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; robot trials at seeds {a.seed}..{a.seed + a.trials - 1} on
-the test shapes; pose benchmark on {a.shapes} test shapes per task.
+the test shapes; pose benchmark on {a.shapes} test shapes per task. This invocation ran
+{STATS['robot_run']} of the {STATS['robot_total']} trials and {STATS['pose_run']} of the {STATS['pose_total']} benchmarks; the rest came from
+`{a.out}/cache/` (same checkpoints and task files, earlier runs of this command).
 
 ## Robot trials (successes of {a.trials})
 
