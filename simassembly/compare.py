@@ -341,11 +341,19 @@ def bar_chart(path: Path, rows: list[dict], tasks: list[str], trials: int) -> No
     tmp.replace(path)
 
 
-def git_commit() -> str:
+def _cache_note(out: Path) -> str:
+    if STATS["robot_run"] == STATS["robot_total"] and STATS["pose_run"] == STATS["pose_total"]:
+        return ""
+    return f"; the rest came from `{out}/cache/` (same checkpoints and task files, earlier runs of this command)"
+
+
+def git_commit(exclude: Path | None = None) -> str:
+    """HEAD's sha, flagged when tracked files differ from it (outside ``exclude``, the results folder itself)."""
     try:
         root = Path(__file__).resolve().parents[1]
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True,
+        spec = ["--", "."] + ([f":(exclude){Path(exclude).resolve()}"] if exclude is not None else [])
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", *spec], cwd=root, capture_output=True,
                                text=True, check=True).stdout.strip()
         return sha + (" (with uncommitted changes)" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
@@ -413,11 +421,10 @@ def main(argv: list[str] | None = None) -> int:
     text = f"""# Policy comparison: robot trials and pose benchmark
 
 Command: `{cmd}`
-Commit: `{git_commit()}`
+Commit: `{git_commit(a.out)}`
 Date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; robot trials at seeds {a.seed}..{a.seed + a.trials - 1} on
 the test shapes; pose benchmark on {a.shapes} test shapes per task. This invocation ran
-{STATS['robot_run']} of the {STATS['robot_total']} trials and {STATS['pose_run']} of the {STATS['pose_total']} benchmarks; the rest came from
-`{a.out}/cache/` (same checkpoints and task files, earlier runs of this command).
+{STATS['robot_run']} of the {STATS['robot_total']} trials and {STATS['pose_run']} of the {STATS['pose_total']} benchmarks{_cache_note(a.out)}.
 
 ## Robot trials (successes of {a.trials})
 
