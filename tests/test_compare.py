@@ -124,3 +124,15 @@ def test_pose_table_for_a_learned_policy(tmp_path, monkeypatch):
     assert float(r["rmse_r_deg"]) > 0  # an untrained network is wrong, and the table says so
     assert "| twobytwo |" in (out / "pose.md").read_text()
     assert "2 steps" in (out / "results.md").read_text()
+
+
+def test_observations_say_where_a_comparison_policy_wins():
+    rows = [{"policy": "twobytwo-matched", "cup": 1, "plug": 6}, {"policy": "se3assembly", "cup": 3, "plug": 3},
+            {"policy": "oracle", "cup": 10, "plug": 10}]
+    pose = [{"policy": p, "task": "cup", "clouds": "cam", "object": "mean", "rmse_t": t, "rmse_r_deg": r}
+            for p, t, r in (("twobytwo-matched", 0.012, 2.5), ("se3assembly", 0.010, 2.0))]
+    obs = compare.observations(rows, pose, ["cup", "plug"])
+    assert "cup: most robot successes 3 by se3assembly." in obs  # the oracle is not a learned policy
+    assert any("`se3assembly` beats `twobytwo-matched` in robot successes on cup (3 vs 1)" in o for o in obs)
+    assert not any("on plug" in o and "beats" in o for o in obs)
+    assert any("lower camera-cloud RMSE(T) and RMSE(R)" in o and "cup" in o for o in obs)
