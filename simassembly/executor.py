@@ -125,7 +125,8 @@ class Executor:
         return None
 
     # ------------------------------------------------------------------ the plan
-    def _tcp_pose(self) -> np.ndarray:
+    def tcp_pose(self) -> np.ndarray:
+        """The TCP's measured pose in the world (forward kinematics of the joint state), 4x4 [m]."""
         d, sid = self.scene.data, self.scene.robot_ids.tcp_site
         T = np.eye(4)
         T[:3, :3] = d.site_xmat[sid].reshape(3, 3)
@@ -142,7 +143,7 @@ class Executor:
         q_rest: np.ndarray | None = None  # where a search insertion left the arm (the plan's later q no longer apply)
         for seg in plan.segments:
             if seg.name == "lift":
-                z_before, tcp_z_before = float(s.data.xpos[s.body_a][2]), float(self._tcp_pose()[2, 3])
+                z_before, tcp_z_before = float(s.data.xpos[s.body_a][2]), float(self.tcp_pose()[2, 3])
             if q_rest is not None and seg.name == "retreat":
                 seg = self._rebased(seg, q_rest, plan)
             if seg.name == "release" and plan.insertion is not None:
@@ -163,12 +164,12 @@ class Executor:
                     return self._finish(res, "missed_grasp", f"pads closed to {gap * 1000:.1f} mm: nothing between them", t0)
             elif seg.name == "lift":
                 rise = float(s.data.xpos[s.body_a][2]) - z_before
-                tcp_rise = float(self._tcp_pose()[2, 3]) - tcp_z_before
+                tcp_rise = float(self.tcp_pose()[2, 3]) - tcp_z_before
                 if rise < self.cfg.lift_fraction * tcp_rise:
                     return self._finish(res, "missed_grasp", f"A rose {rise * 1000:.0f} mm of the TCP's {tcp_rise * 1000:.0f} mm", t0)
-                T_tcp_a_held = invert_pose(self._tcp_pose()) @ s.pose_a()
+                T_tcp_a_held = invert_pose(self.tcp_pose()) @ s.pose_a()
             elif seg.name in ("transit", "descend", "insert") and T_tcp_a_held is not None:
-                T_now = invert_pose(self._tcp_pose()) @ s.pose_a()
+                T_now = invert_pose(self.tcp_pose()) @ s.pose_a()
                 drift = float(np.linalg.norm(T_now[:3, 3] - T_tcp_a_held[:3, 3]))
                 # during insertion contact may push A in the hand; only a gross loss is a drop
                 tol = self.cfg.drop_tolerance if seg.name != "insert" else 3 * self.cfg.drop_tolerance
@@ -180,7 +181,7 @@ class Executor:
     def _rebased(self, seg: Segment, q_rest: np.ndarray, plan: Plan) -> Segment:
         """``retreat`` starting where the search insertion left the arm (a hold if no line solves)."""
         if seg.name == "retreat":
-            T_now = self._tcp_pose()
+            T_now = self.tcp_pose()
             T_back = T_now.copy()
             T_back[:3, 3] -= 0.10 * T_now[:3, 2]  # back out along the approach, as the planned retreat does
             line = plan.insertion.ik.solve_line(T_now, T_back, q_rest)

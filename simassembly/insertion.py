@@ -118,12 +118,12 @@ def guarded_insert(ex: Executor, seg: Segment, plan: InsertionPlan, release: Seg
     s = ex.scene
     g = seg.gripper_end
     arm = s.robot_ids.arm_qpos_adr
-    tcp = lambda: ex._tcp_pose()[:3, 3]  # noqa: E731 - measured (forward kinematics of the encoders)
+    tcp = lambda: ex.tcp_pose()[:3, 3]  # noqa: E731 - measured (forward kinematics of the encoders)
     a0, a_seat = float(axis @ plan.T_start[:3, 3]), float(axis @ plan.T_seat[:3, 3])
 
     def settle_here(note: str) -> InsertionOutcome:
         # open the gripper while pressing A home by ``release_preload`` (compliant, so a bounded push)
-        T = ex._tcp_pose()
+        T = ex.tcp_pose()
         T[:3, 3] += cfg.release_preload * axis
         q_press = plan.ik.solve(T, s.data.qpos[arm].copy())
         if q_press is None:
