@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import hashlib
 import json
 import subprocess
@@ -42,7 +43,6 @@ REFERENCE_POLICIES = ("oracle",)
 PAPER_ROBOT = {"twobytwo": {"cup": 8, "flower": 10, "bread": 6, "plug": 7},
                "se3assembly": {"cup": 2, "flower": 4, "bread": 1, "plug": 2}}
 RECOMPUTE_CHOICES = ("robot", "pose", "all")
-STATS = {"robot_run": 0, "robot_total": 0, "pose_run": 0, "pose_total": 0}  # what this invocation computed
 
 
 # ------------------------------------------------------------------------------------------- policies
@@ -86,7 +86,16 @@ def choose_policies(text: str, tasks: list[str]) -> list[str]:
 
 
 def _sha256(path: Path | None) -> str | None:
-    return hashlib.sha256(path.read_bytes()).hexdigest() if path is not None else None
+    if path is None:
+        return None
+    st = path.stat()
+    return _file_sha256(str(path), st.st_mtime_ns, st.st_size)
+
+
+@functools.lru_cache(maxsize=256)
+def _file_sha256(path: str, mtime_ns: int, size: int) -> str:
+    """A checkpoint's hash, read once per run (robot key, pose key) unless the file changes."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def training_budget(policy: str, task: str) -> str:
@@ -128,7 +137,7 @@ class Cache:
         write_json_atomic(p, {"key": key, **data})
 
 
-def robot_key(policy: str, task: str, seed: int, trials: int) -> dict:
+def robot_key(policy: str, task: str) -> dict:
     # the seeds are not in the key: an entry holds whichever seeds finished, the run adds the missing ones
     return {"policy": policy, "task": task, "split": "test", "checkpoint_sha256": _sha256(checkpoint_file(policy, task)),
             "task_sha256": task_file_digest(get_task(task))}
@@ -140,15 +149,16 @@ def pose_key(policy: str, task: str, shapes: int) -> dict:
 
 # ------------------------------------------------------------------------------------------- running
 def run_robot(policies: list[str], tasks: list[str], seed: int, trials: int, workers: int, cache: Cache,
-              recompute: bool, progress: bool = True) -> dict[tuple[str, str], list[TrialResult]]:
-    """Trials at seeds ``seed..seed+trials-1`` for every (policy, task), reusing cached trials."""
+              recompute: bool, progress: bool = True) -> tuple[dict[tuple[str, str], list[TrialResult]], int]:
+    """Trials at seeds ``seed..seed+trials-1`` for every (policy, task), reusing cached trials;
+    also returns how many trials this call ran."""
     seeds = range(seed, seed + trials)
     done: dict[tuple[str, str], dict[int, TrialResult]] = {}
     keys = {}
     jobs = []
     for pol in policies:
         for t in tasks:
-            keys[pol, t] = robot_key(pol, t, seed, trials)
+            keys[pol, t] = robot_key(pol, t)
             entry = None if recompute else cache.load("robot", pol, t, keys[pol, t])
             have = {r["seed"]: TrialResult(**r) for r in (entry or {}).get("trials", [])}
             done[pol, t] = have
@@ -173,16 +183,16 @@ def run_robot(policies: list[str], tasks: list[str], seed: int, trials: int, wor
     finally:
         if bar is not None:
             bar.close()
-    STATS["robot_run"], STATS["robot_total"] = len(jobs), len(done) * len(seeds)
-    return {k: [v[s] for s in seeds] for k, v in done.items()}
+    return {k: [v[s] for s in seeds] for k, v in done.items()}, len(jobs)
 
 
 def run_pose(policies: list[str], tasks: list[str], shapes: int, data_dir: Path, cache: Cache,
-             recompute: bool) -> dict[tuple[str, str], dict]:
-    """The pose benchmark of every learned policy on every task (the oracle has no pose row)."""
+             recompute: bool) -> tuple[dict[tuple[str, str], dict], int]:
+    """The pose benchmark of every learned policy on every task (the oracle has no pose row);
+    also returns how many benchmarks this call ran."""
     from .bench_pose import measure
 
-    out = {}
+    out, ran = {}, 0
     for pol in policies:
         if pol not in learned_names():
             continue
@@ -193,10 +203,9 @@ def run_pose(policies: list[str], tasks: list[str], shapes: int, data_dir: Path,
                 print(f"pose benchmark: {pol} on {t}", file=sys.stderr)
                 entry = {"result": measure(t, pol, shapes, data_dir)}
                 cache.store("pose", pol, t, key, **entry)
-                STATS["pose_run"] += 1
+                ran += 1
             out[pol, t] = entry["result"]
-    STATS["pose_total"] = len(out)
-    return out
+    return out, ran
 
 
 # ------------------------------------------------------------------------------------------- tables
@@ -341,10 +350,12 @@ def bar_chart(path: Path, rows: list[dict], tasks: list[str], trials: int) -> No
     tmp.replace(path)
 
 
-def _cache_note(out: Path) -> str:
-    if STATS["robot_run"] == STATS["robot_total"] and STATS["pose_run"] == STATS["pose_total"]:
-        return ""
-    return f"; the rest came from `{out}/cache/` (same checkpoints and task files, earlier runs of this command)"
+def provenance(robot_ran: int, robot_total: int, pose_ran: int, pose_total: int, out: Path) -> str:
+    """What this invocation computed, and where the rest came from."""
+    text = f"This invocation ran {robot_ran} of the {robot_total} trials and {pose_ran} of the {pose_total} benchmarks"
+    if robot_ran < robot_total or pose_ran < pose_total:
+        text += f"; the rest came from `{out}/cache/` (same checkpoints and task files, earlier runs of this command)"
+    return text + "."
 
 
 def git_commit(exclude: Path | None = None) -> str:
@@ -378,7 +389,6 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     a = parse(argv)
-    STATS.update(robot_run=0, robot_total=0, pose_run=0, pose_total=0)
     cmd = "python -m simassembly.compare " + " ".join(sys.argv[1:] if argv is None else argv)
     try:
         tasks = [get_task(t.strip()).name for t in a.tasks.split(",") if t.strip()]
@@ -395,8 +405,9 @@ def main(argv: list[str] | None = None) -> int:
         policies = choose_policies(a.policies, tasks)
         cache = Cache(a.out / "cache")
         t0 = time.perf_counter()
-        robot = run_robot(policies, tasks, a.seed, a.trials, a.workers, cache, recompute & {"robot", "all"} != set())
-        pose = {} if a.no_pose else run_pose(policies, tasks, a.shapes, a.data, cache, recompute & {"pose", "all"} != set())
+        robot, robot_ran = run_robot(policies, tasks, a.seed, a.trials, a.workers, cache, recompute & {"robot", "all"} != set())
+        pose, pose_ran = ({}, 0) if a.no_pose else run_pose(policies, tasks, a.shapes, a.data, cache,
+                                                           recompute & {"pose", "all"} != set())
     except SimAssemblyError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -423,8 +434,8 @@ def main(argv: list[str] | None = None) -> int:
 Command: `{cmd}`
 Commit: `{git_commit(a.out)}`
 Date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; robot trials at seeds {a.seed}..{a.seed + a.trials - 1} on
-the test shapes; pose benchmark on {a.shapes} test shapes per task. This invocation ran
-{STATS['robot_run']} of the {STATS['robot_total']} trials and {STATS['pose_run']} of the {STATS['pose_total']} benchmarks{_cache_note(a.out)}.
+the test shapes; pose benchmark on {a.shapes} test shapes per task.
+{provenance(robot_ran, len(robot) * a.trials, pose_ran, len(pose), a.out)}
 
 ## Robot trials (successes of {a.trials})
 

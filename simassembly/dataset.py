@@ -38,10 +38,21 @@ MAX_DISCRETE = 8
 DEFAULT_DIR = Path("data")
 
 
+_DIGESTS: dict[str, str] = {}  # repr(task) -> digest: generating the shapes again per check is 0.03-0.5 s
+
+
 def shape_digest(task: TaskSpec) -> str:
     """sha256 of what decides a dataset's clouds: the task's shape ranges, mount and initial-pose ranges,
     and the meshes of the first train and test shapes (so a generator change is noticed, a comment edit
-    or a physics-only change is not). A dataset stores it; data from since-changed shapes is refused."""
+    or a physics-only change is not). A dataset stores it; data from since-changed shapes is refused.
+    Computed once per process for a given task spec."""
+    key = repr(task)
+    if key not in _DIGESTS:
+        _DIGESTS[key] = _compute_shape_digest(task)
+    return _DIGESTS[key]
+
+
+def _compute_shape_digest(task: TaskSpec) -> str:
     import hashlib
     import json
 

@@ -205,7 +205,7 @@ class Symmetry:
                 a = self.continuous_axis
                 M = Rt.T @ R_est  # residual in the body frame
                 # best angle about a: maximise tr(Rz(th)^T M) -> atan2 of the in-plane part
-                u, v = _perpendicular_basis(a)
+                u, v = perpendicular_basis(a)
                 th = np.arctan2(v @ M @ u - u @ M @ v, u @ M @ u + v @ M @ v)
                 Rt = Rt @ axis_angle_to_matrix(a, th)
             ang = rotation_angle(Rt.T @ R_est)
@@ -214,8 +214,14 @@ class Symmetry:
         return best_R
 
 
-def _perpendicular_basis(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    helper = AXES["x"] if abs(a[0]) < 0.9 else AXES["y"]
+def perpendicular_basis(a: np.ndarray, helper: np.ndarray | None = None,
+                        fallback: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors (u, v) with (u, v, a) right-handed, for a unit ``a``; u = a x helper, normalised
+    (``fallback`` instead when ``helper`` is within ~25 deg of ``a``). Defaults: x, else y."""
+    helper = AXES["x"] if helper is None else np.asarray(helper, float)
+    fallback = AXES["y"] if fallback is None else np.asarray(fallback, float)
+    if abs(float(np.dot(a, helper))) >= 0.9:
+        helper = fallback
     u = np.cross(a, helper)
     u /= np.linalg.norm(u)
     return u, np.cross(a, u)

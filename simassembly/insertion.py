@@ -34,6 +34,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .geometry import axis_angle_to_matrix, perpendicular_basis
+
 if TYPE_CHECKING:  # the executor imports this module; keep the import one-way at run time
     from .executor import Executor
     from .planner import IKSolver, Segment
@@ -80,14 +82,6 @@ class InsertionOutcome:
     unstable: str | None  # a reason when physics blew up, else None
     note: str  # what the routine did, for the trial's detail
     q_end: np.ndarray  # arm joints [rad] the command rests at
-
-
-def _basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit vectors spanning the plane normal to ``axis``."""
-    helper = np.array([0.0, 0.0, 1.0]) if abs(axis[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    u = np.cross(axis, helper)
-    u /= np.linalg.norm(u)
-    return u, np.cross(axis, u)
 
 
 class _Compliance:
@@ -191,7 +185,7 @@ def guarded_insert(ex: Executor, seg: Segment, plan: InsertionPlan, release: Seg
 
         # --- 3. press where it touched (the tips may be in the chamfer already), then spiral in the
         # plane normal to the axis, pressing lightly; 4. on an entry, push home and verify the depth
-        u, v = _basis(axis)
+        u, v = perpendicular_basis(axis, helper=np.array([0.0, 0.0, 1.0]), fallback=np.array([1.0, 0.0, 0.0]))
         R = plan.T_seat[:3, :3]
         centre = contact + cfg.preload * axis
         depth_needed = cfg.verify_fraction * (a_seat - d_c)  # A's travel from touching to seated, roughly
@@ -208,11 +202,8 @@ def guarded_insert(ex: Executor, seg: Segment, plan: InsertionPlan, release: Seg
 
         def roll_and_push(angle: float, R0: np.ndarray) -> tuple[str | None, str | None]:
             """Turn the TCP by ``angle`` about the insertion axis (over ``press_time``), then push home."""
-            c, sn = math.cos(angle), math.sin(angle)
-            K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-            R_turn = np.eye(3) + sn * K + (1 - c) * K @ K  # Rodrigues
             T = np.eye(4)
-            T[:3, :3] = R_turn @ R0
+            T[:3, :3] = axis_angle_to_matrix(axis, angle) @ R0
             T[:3, 3] = tcp()
             q0 = s.data.qpos[arm].copy()
             q1 = plan.ik.solve(T, q0)

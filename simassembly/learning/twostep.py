@@ -374,7 +374,7 @@ class TwoStepNet(nn.Module):
         """Poses for the loss on a training batch (``train.make_batch``): Branch A gets B in its
         *ground-truth* canonical pose (the paper's two-step training), or B as observed (joint)."""
         pose_b = self.branch_b(batch["pts_b"], batch["info_b"])
-        ctx = _centre(batch["pts_b"])[0] if self.cfg.joint else batch["canon_b"]
+        ctx = self.context_b(batch["pts_b"], pose_b) if self.cfg.joint else batch["canon_b"]
         return self.branch_a(batch["pts_a"], ctx, batch["info_a"]), pose_b
 
     @torch.no_grad()

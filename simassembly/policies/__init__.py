@@ -7,6 +7,7 @@ from collections.abc import Callable
 
 from ..errors import ConfigError, UnknownNameError
 from .base import GroundTruth, Policy, PosePrediction
+from .twobytwo import LEARNED
 
 __all__ = ["GroundTruth", "Policy", "PosePrediction", "POLICY_NAMES", "LEARNED_NAMES", "make_policy", "parse_pose_noise"]
 
@@ -45,9 +46,7 @@ def _learned(name: str) -> Callable[..., Policy]:
     return make
 
 
-# the learned policies' names, as in policies/twobytwo.py's LEARNED (kept here so listing them imports no torch)
-LEARNED_NAMES = ("twobytwo", "twobytwo-matched", "twobytwo-single-scale", "twobytwo-dgcnn", "twobytwo-pointnet",
-                 "twobytwo-joint", "se3assembly")
+LEARNED_NAMES = tuple(LEARNED)  # policies/twobytwo.py imports torch only when a policy is made
 _FACTORIES: dict[str, Callable[..., Policy]] = {"oracle": _oracle, "noisy-oracle": _noisy_oracle,
                                                 **{n: _learned(n) for n in LEARNED_NAMES}}
 POLICY_NAMES = tuple(sorted(_FACTORIES))
