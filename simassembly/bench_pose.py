@@ -20,8 +20,8 @@ import numpy as np
 
 from .dataset import DEFAULT_DIR, build_dataset, check_digest, dataset_path, load_dataset
 from .errors import SimAssemblyError
+from .eval.metrics import pose_errors
 from .geometry import Symmetry
-from .metrics import pose_errors
 from .policies import POLICY_NAMES, make_policy
 from .tasks import get_task
 

@@ -17,9 +17,9 @@ import time
 
 import mujoco
 
+from .eval.trial import run_trial
 from .policies import make_policy
 from .tasks import get_task
-from .trial import run_trial
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -45,9 +45,9 @@ def main(argv: list[str] | None = None) -> int:
     if rtf:
         print(f"control-loop real-time factor: median {statistics.median(rtf):.1f}x (min {min(rtf):.1f}x, max {max(rtf):.1f}x)")
     # raw physics cost of the same scene
-    from .pairs import generate_pair
-    from .scene import build_scene
-    from .trial import trial_rng
+    from .families import generate_pair
+    from .seeding import trial_rng
+    from .sim.scene import build_scene
 
     pair = generate_pair(task.name, task.generator, task.test_seeds[0], task.shape_ranges)
     scene = build_scene(task, pair, trial_rng(0))
@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"raw mj_step: {step * 1e6:.1f} us/step -> {scene.model.opt.timestep / step:.0f}x real time")
     print(f"total wall time of {a.trials} trials: {total:.1f} s")
     if a.workers > 1:
-        from .run import TrialJob, execute_jobs
+        from .eval.runner import TrialJob, execute_jobs
 
         jobs = [TrialJob(task.name, "oracle", a.seed + i) for i in range(a.trials)]
         t = time.perf_counter()

@@ -33,9 +33,10 @@ import time
 from pathlib import Path
 
 from .errors import ConfigError, SimAssemblyError
-from .run import MAX_WORKERS, TrialJob, execute_jobs, success_lower_bound, task_file_digest, write_json_atomic
+from .eval.results import success_lower_bound, task_file_digest, write_json_atomic
+from .eval.runner import MAX_WORKERS, TrialJob, execute_jobs
+from .eval.trial import TrialResult
 from .tasks import get_task
-from .trial import TrialResult
 
 DEFAULT_OUT = Path("results/compare")
 REFERENCE_POLICIES = ("oracle",)
@@ -56,7 +57,7 @@ def checkpoint_file(policy: str, task: str) -> Path | None:
     """The checkpoint a learned policy uses for ``task`` (None for the oracle)."""
     if policy not in learned_names():
         return None
-    from .policies.twobytwo import checkpoint_dir
+    from .policies.learned import checkpoint_dir
 
     return checkpoint_dir(policy) / f"{task}.pt"
 
@@ -414,7 +415,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("\ninterrupted: finished trials are cached; rerun the same command to go on", file=sys.stderr)
         return 130
-    from .policies.twobytwo import LEARNED
+    from .policies.learned import LEARNED
 
     desc = {"oracle": "(true poses: the pipeline's ceiling)", **{k: f"({v.description})" for k, v in LEARNED.items()}}
     a.out.mkdir(parents=True, exist_ok=True)

@@ -29,9 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from .errors import SimAssemblyError, UnknownNameError
+from .families import generate_pair
+from .families.base import ObjectPair
 from .geometry import Symmetry, invert_pose, make_pose, random_rotation
-from .pairs import generate_pair
-from .pairs.base import ObjectPair
 from .tasks import TaskSpec, get_task
 
 MAX_DISCRETE = 8
@@ -110,8 +110,8 @@ def full_sample(pair: ObjectPair, n: int, rng: np.random.Generator) -> dict[str,
 
 def camera_sample(task: TaskSpec, pair: ObjectPair, rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
     """The pair in a trial scene at a random pose, scanned by the depth cameras."""
-    from .perception import CameraConfig, scan_clouds
-    from .scene import build_scene
+    from .sim.perception import CameraConfig, scan_clouds
+    from .sim.scene import build_scene
 
     scene = build_scene(task, pair, rng)
     cloud_a, cloud_b = scan_clouds(scene, CameraConfig(n_points=n), rng)

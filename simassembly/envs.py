@@ -30,15 +30,16 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from . import robot
-from .checks import check_assembly
+from .control.executor import Executor
 from .errors import SimAssemblyError
-from .executor import Executor
+from .eval.checks import check_assembly
+from .eval.trial import execute_prediction, setup_trial
 from .geometry import make_pose, quat_wxyz_to_matrix
-from .perception import CameraConfig, Scanner
 from .policies.base import PosePrediction
+from .seeding import scan_rng
+from .sim import robot
+from .sim.perception import CameraConfig, Scanner
 from .tasks import get_task, task_names
-from .trial import execute_prediction, scan_rng, setup_trial
 
 MAX_SEED = 2**31 - 1
 

@@ -27,13 +27,15 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .data import success_baseline
 from .errors import ConfigError, SimAssemblyError, UnknownNameError
+from .eval.results import write_json_atomic
+from .eval.runner import MAX_WORKERS, TrialJob, WorkerDiedError, execute_jobs
+from .eval.trial import TrialResult
 from .policies import POLICY_NAMES, make_policy
-from .run import MAX_WORKERS, TrialJob, WorkerDiedError, execute_jobs, write_json_atomic
 from .tasks import get_task, task_names
-from .trial import TrialResult
 
-DEFAULT_BASELINE = Path(__file__).resolve().parent / "baselines" / "success.json"
+DEFAULT_BASELINE = success_baseline()
 _TOP_KEYS = ("tolerance", "comment")
 _POLICY_KEYS = ("options", "comment")
 _OPTION_KEYS = ("pose_noise",)

@@ -206,7 +206,7 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
     rng = np.random.default_rng(cfg.seed)
     prior_minutes, prior_steps = 0.0, 0
     if cfg.init and not ckpt.exists():
-        from .policies.twobytwo import load_network
+        from .policies.learned import load_network
 
         src, payload = load_network(Path(cfg.init))
         from .learning.models import config_from_dict

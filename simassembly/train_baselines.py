@@ -45,7 +45,7 @@ def shipped_a_translation(task: str) -> str:
 
 def job_argv(policy: str, task: str, steps: int, minutes: float) -> list[str]:
     """``simassembly.train`` arguments for one (policy, task)."""
-    from .policies.twobytwo import LEARNED, checkpoint_dir
+    from .policies.learned import LEARNED, checkpoint_dir
 
     flags = shlex.split(LEARNED[policy].train_flags)
     if "--arch" not in flags:
@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     except SimAssemblyError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    from .policies.twobytwo import checkpoint_dir
+    from .policies.learned import checkpoint_dir
 
     jobs = [(pol, t) for pol in pols for t in tasks if a.force or not (checkpoint_dir(pol) / f"{t}.pt").exists()]
     jobs.sort(key=lambda j: -_COST.get(j[0], 50))

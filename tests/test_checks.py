@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from simassembly.checks import check_assembly
+from simassembly.eval.checks import check_assembly
+from simassembly.families import generate_pair
 from simassembly.geometry import axis_angle_to_matrix, make_pose, rot_z
-from simassembly.pairs import generate_pair
 from simassembly.tasks import get_task, task_names
 
 

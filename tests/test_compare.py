@@ -44,7 +44,7 @@ def test_writes_robot_table_chart_and_reuses_results(tmp_path, monkeypatch, caps
 
 
 def _fake_results(jobs):
-    from simassembly.trial import TrialResult
+    from simassembly.eval.trial import TrialResult
 
     return [TrialResult(j.task, j.policy, j.seed, 0, False, "dropped", "fake", 1.0, 1.0) for j in jobs]
 
@@ -84,7 +84,7 @@ def test_bad_input_names_the_value_and_the_choices(tmp_path, capsys, args, words
 
 
 def test_missing_checkpoint_says_how_to_train_it(tmp_path, monkeypatch, capsys):
-    from simassembly.policies import twobytwo
+    from simassembly.policies import learned as twobytwo
 
     monkeypatch.setattr(twobytwo, "POLICY_ROOT", tmp_path / "policies")
     assert compare.main(["--tasks", "cup", "--policies", "se3assembly", "--out", str(tmp_path / "x")]) == 2
@@ -97,7 +97,7 @@ def test_pose_table_for_a_learned_policy(tmp_path, monkeypatch):
     """A tiny two-step checkpoint in a temporary policies/ folder: pose rows per object and the mean."""
     from simassembly.dataset import build_dataset, dataset_path
     from simassembly.learning.twostep import TwoStepConfig
-    from simassembly.policies import twobytwo
+    from simassembly.policies import learned as twobytwo
     from simassembly.tasks import get_task
     from simassembly.train import TrainConfig, train
 

@@ -6,9 +6,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from simassembly.envs import env_ids
+from simassembly.eval.trial import ground_truth
 from simassembly.geometry import matrix_to_quat_wxyz
 from simassembly.tasks import task_names
-from simassembly.trial import ground_truth
 
 
 def test_every_task_has_both_envs():

@@ -7,10 +7,10 @@ import dataclasses
 import pytest
 
 from simassembly.errors import ConfigError
+from simassembly.eval.trial import run_trial
 from simassembly.geometry import invert_pose, make_pose
 from simassembly.policies.base import Policy, PosePrediction
 from simassembly.tasks import InsertionSpec, get_task, load_task_file
-from simassembly.trial import run_trial
 
 pytestmark = pytest.mark.slow
 

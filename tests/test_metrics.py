@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 
+from simassembly.eval.metrics import aligned_truth, pose_errors
 from simassembly.geometry import Symmetry, invert_pose, make_pose, random_rotation, rot_x, rot_z
-from simassembly.metrics import aligned_truth, pose_errors
 
 
 def _setup(rng, n=5):

@@ -4,19 +4,19 @@ from __future__ import annotations
 
 import functools
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
-import tomllib
 import trimesh
 
 from simassembly.errors import ConfigError, UnknownNameError
+from simassembly.families import DEFAULT_RANGES, GENERATORS, generate_pair
+from simassembly.families.base import Part
+from simassembly.families.collision import collision_parts, convex_parts
+from simassembly.families.primitives import box, intersection_volume, union
 from simassembly.geometry import axis_angle_to_matrix, make_pose, transform_points
-from simassembly.pairs import DEFAULT_RANGES, GENERATORS, generate_pair
-from simassembly.pairs.base import Part
-from simassembly.pairs.collision import collision_parts, convex_parts
-from simassembly.pairs.primitives import box, intersection_volume, union
 
 TASKS = sorted(GENERATORS)
 SEEDS = [0, 1, 7]

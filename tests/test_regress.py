@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from simassembly import planner
+from simassembly.control import planner
 from simassembly.errors import ConfigError
 from simassembly.geometry import make_pose
 from simassembly.regress import DEFAULT_BASELINE, load_baseline

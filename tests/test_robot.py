@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from simassembly import geometry as geo
-from simassembly import robot
 from simassembly.errors import SimAssemblyError
+from simassembly.sim import robot
 
 # UR5e published DH parameters (Universal Robots), standard convention.
 DH_D = np.array([0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996])

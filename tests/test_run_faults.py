@@ -11,12 +11,13 @@ from pathlib import Path
 
 import pytest
 
-import simassembly.run as run_mod
+import simassembly.eval.runner as run_mod
+from simassembly.eval.results import summarize, task_file_digest, write_json_atomic
+from simassembly.eval.runner import RunConfig
+from simassembly.eval.trial import failed_result
 from simassembly.policies import make_policy
-from simassembly.run import RunConfig, summarize, task_file_digest
 from simassembly.run import main as run_main
 from simassembly.tasks import get_task
-from simassembly.trial import failed_result
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -36,7 +37,7 @@ def _fake_results(path: Path, cfg: RunConfig, seeds, detail="from the file") -> 
     """A results file as a run of ``cfg`` would have left it, with placeholder trials (no physics)."""
     task = get_task(cfg.task)
     rs = [failed_result(task, make_policy(cfg.policy), s, cfg.split, "dropped", detail) for s in seeds]
-    run_mod.write_json_atomic(path, summarize(cfg, rs, task_file_digest(task)))
+    write_json_atomic(path, summarize(cfg, rs, task_file_digest(task)))
     return path.read_text()
 
 

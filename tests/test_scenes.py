@@ -4,11 +4,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from simassembly import robot
-from simassembly.pairs import generate_pair
-from simassembly.scene import build_scene, export_scene
+from simassembly.eval.trial import trial_rng
+from simassembly.families import generate_pair
+from simassembly.sim import robot
+from simassembly.sim.scene import build_scene, export_scene
 from simassembly.tasks import get_task, task_names
-from simassembly.trial import trial_rng
 
 
 @pytest.mark.parametrize("name", task_names())

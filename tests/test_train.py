@@ -13,7 +13,7 @@ from simassembly.dataset import build_dataset, dataset_path  # noqa: E402
 from simassembly.errors import ConfigError  # noqa: E402
 from simassembly.learning.se3assembly import SE3AssemblyConfig  # noqa: E402
 from simassembly.learning.twostep import TwoStepConfig  # noqa: E402
-from simassembly.policies.twobytwo import LearnedPosePolicy, load_network  # noqa: E402
+from simassembly.policies.learned import LearnedPosePolicy, load_network  # noqa: E402
 from simassembly.tasks import get_task  # noqa: E402
 from simassembly.train import TrainConfig, main, train  # noqa: E402
 
@@ -85,7 +85,7 @@ def test_a_dataset_from_since_changed_shapes_is_refused(data_dir, tmp_path, monk
 
 def test_comparison_set_flags_change_one_thing_each(capsys):
     """Every comparison policy trains with its own switch, the shared step budget and the task's Branch A head."""
-    from simassembly.policies.twobytwo import LEARNED, checkpoint_dir
+    from simassembly.policies.learned import LEARNED, checkpoint_dir
     from simassembly.train import model_config
     from simassembly.train_baselines import job_argv
     from simassembly.train_baselines import main as tb_main

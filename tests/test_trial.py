@@ -5,13 +5,13 @@ import json
 import numpy as np
 import pytest
 
+from simassembly.eval.results import success_lower_bound
+from simassembly.eval.trial import run_trial
 from simassembly.geometry import invert_pose, make_pose
 from simassembly.policies import PosePrediction, make_policy
 from simassembly.policies.base import Policy
 from simassembly.run import main as run_main
-from simassembly.run import success_lower_bound
 from simassembly.tasks import get_task, task_names
-from simassembly.trial import run_trial
 
 
 @pytest.mark.parametrize("name", task_names())

@@ -8,13 +8,13 @@ import pytest
 
 from simassembly.dataset import build_dataset, dataset_path
 from simassembly.errors import CheckpointError
+from simassembly.eval.trial import run_trial
 from simassembly.learning.twostep import TwoStepConfig
 from simassembly.policies import make_policy
 from simassembly.policies.base import Policy
-from simassembly.policies.twobytwo import CHECKPOINT_DIR, TwoByTwoPolicy
+from simassembly.policies.learned import CHECKPOINT_DIR, TwoByTwoPolicy
 from simassembly.tasks import get_task
 from simassembly.train import TrainConfig, train
-from simassembly.trial import run_trial
 
 
 @pytest.fixture(scope="module")
@@ -61,8 +61,8 @@ def test_missing_and_corrupt_checkpoints(tmp_path):
 
 
 def test_policy_modules_do_not_import_the_simulator():
-    code = ("import sys, simassembly.policies.twobytwo, simassembly.learning.twostep; "
-            "bad = [m for m in ('mujoco', 'simassembly.scene', 'simassembly.trial') if m in sys.modules]; "
+    code = ("import sys, simassembly.policies.learned, simassembly.learning.twostep; "
+            "bad = [m for m in ('mujoco', 'simassembly.sim.scene', 'simassembly.eval.trial') if m in sys.modules]; "
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from simassembly.errors import ConfigError
+from simassembly.eval.trial import run_trial, trial_rng
 from simassembly.policies import make_policy
 from simassembly.run import main as run_main
-from simassembly.scene import build_trial_scene
+from simassembly.sim.scene import build_trial_scene
+from simassembly.sim.video import TrialVideo, VideoSpec, parse_video_size
 from simassembly.tasks import get_task
-from simassembly.trial import run_trial, trial_rng
-from simassembly.video import TrialVideo, VideoSpec, parse_video_size
 
 
 def _frames(path):

@@ -7,7 +7,7 @@ from collections.abc import Callable
 
 from ..errors import ConfigError, UnknownNameError
 from .base import GroundTruth, Policy, PosePrediction
-from .twobytwo import LEARNED
+from .learned import LEARNED
 
 __all__ = ["GroundTruth", "Policy", "PosePrediction", "POLICY_NAMES", "LEARNED_NAMES", "make_policy", "parse_pose_noise"]
 
@@ -39,7 +39,7 @@ def _noisy_oracle(pose_noise: str = "30,20", **_: object) -> Policy:
 
 def _learned(name: str) -> Callable[..., Policy]:
     def make(task: str | None = None, checkpoint: str | None = None, **_: object) -> Policy:
-        from .twobytwo import LearnedPosePolicy
+        from .learned import LearnedPosePolicy
 
         return LearnedPosePolicy(name, task=task, checkpoint=checkpoint)
 

@@ -19,10 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..data import policies_dir
 from ..errors import CheckpointError
 from .base import Policy, PosePrediction
 
-POLICY_ROOT = Path(__file__).resolve().parents[2] / "policies"
+POLICY_ROOT = policies_dir()
 CHECKPOINT_DIR = POLICY_ROOT / "twobytwo"
 FORMAT = "simassembly-twobytwo-v1"
 

@@ -24,9 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import invert_pose, relative_pose_error, transform_points
-from .pairs.base import ObjectPair
-from .tasks import SuccessSpec
+from ..families.base import ObjectPair
+from ..geometry import invert_pose, relative_pose_error, transform_points
+from ..tasks import SuccessSpec
 
 
 @dataclass(frozen=True)

@@ -23,12 +23,12 @@ import mink
 import mujoco
 import numpy as np
 
-from . import robot
-from .errors import PlanningError
-from .geometry import axis_angle_to_matrix, make_pose, rot_z, rotation_angle
+from ..errors import PlanningError
+from ..families.base import ObjectPair
+from ..geometry import axis_angle_to_matrix, make_pose, rot_z, rotation_angle
+from ..sim import robot
+from ..tasks import TaskSpec
 from .insertion import InsertionPlan
-from .pairs.base import ObjectPair
-from .tasks import TaskSpec
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ class Plan:
 @lru_cache(maxsize=4)
 def _ik_model(mount: str, wall_x: float) -> mujoco.MjModel:
     """Robot + table (+ wall) only: the objects are not obstacles for IK."""
-    from .scene import add_arena
+    from ..sim.scene import add_arena
 
     spec = robot.robot_spec()
     add_arena(spec, mount, wall_x)

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .pointclouds import farthest_point_sample
+from ..pointclouds import farthest_point_sample
 from .scene import CAMERAS, Scene
 
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .geometry import Symmetry, matrix_to_euler_xyz, transform_points
+from ..geometry import Symmetry, matrix_to_euler_xyz, transform_points
 
 
 @dataclass(frozen=True)

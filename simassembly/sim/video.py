@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError, UnknownNameError
+from ..errors import ConfigError, UnknownNameError
 
 MIN_SIZE, MAX_SIZE = 32, 4096  # [px] per side
 MAX_FPS = 240.0

@@ -10,27 +10,23 @@ from __future__ import annotations
 
 import math
 import os
-import sys
+import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
-from .errors import ConfigError, UnknownNameError
+from ..data import tasks_dir as shipped_tasks_dir
+from ..errors import ConfigError, UnknownNameError
 
 MOUNTS = ("table", "wall")
 TASKS_DIR_ENV = "SIMASSEMBLY_TASKS_DIR"
 
 
 def tasks_dir() -> Path:
-    """Folder of task files: ``$SIMASSEMBLY_TASKS_DIR`` or the repository's ``tasks/``."""
+    """Folder of task files: ``$SIMASSEMBLY_TASKS_DIR`` or the shipped ones."""
     env = os.environ.get(TASKS_DIR_ENV)
-    return Path(env) if env else Path(__file__).resolve().parent.parent / "tasks"
+    return Path(env) if env else shipped_tasks_dir()
 
 
 Range = tuple[float, float]

@@ -1,8 +1,8 @@
 """One trial: scene -> scan -> predict -> plan -> execute -> settle -> check.
 
-Seeding: trial ``seed`` picks the test shape ``test_seeds[seed % n_test]`` and
-draws the initial pose from ``np.random.default_rng([seed, 0x5CE4E])``; the
-noisy oracle is reseeded from the same ``seed``. Same seed -> same trial.
+Seeding (``simassembly/seeding.py``): trial ``seed`` picks the test shape
+``test_seeds[seed % n_test]``, its initial pose and its scan; the policy is
+reseeded with the same ``seed``. Same seed -> same trial.
 """
 
 from __future__ import annotations
@@ -14,16 +14,17 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..control.executor import Executor, ExecutorConfig
+from ..control.planner import PlannerConfig, plan_assembly
+from ..errors import PlanningError
+from ..families import generate_pair
+from ..families.base import ObjectPair
+from ..geometry import relative_pose_error
+from ..policies.base import GroundTruth, Policy, PosePrediction
+from ..seeding import scan_rng, shape_seed_for_trial, trial_rng
+from ..sim.scene import Scene, build_scene
+from ..tasks import TaskSpec
 from .checks import CheckConfig, check_trial
-from .errors import PlanningError
-from .executor import Executor, ExecutorConfig
-from .geometry import relative_pose_error
-from .pairs import generate_pair
-from .pairs.base import ObjectPair
-from .planner import PlannerConfig, plan_assembly
-from .policies.base import GroundTruth, Policy, PosePrediction
-from .scene import Scene, build_scene
-from .tasks import TaskSpec
 
 SPLITS = ("test", "train")
 
@@ -62,12 +63,8 @@ def failed_result(task: TaskSpec, policy: Policy, seed: int, split: str, failure
 
 
 def trial_shape_seed(task: TaskSpec, seed: int, split: str = "test") -> int:
-    seeds = task.test_seeds if split == "test" else task.train_seeds
-    return seeds[seed % len(seeds)]
-
-
-def trial_rng(seed: int) -> np.random.Generator:
-    return np.random.default_rng([seed, 0x5CE4E])
+    """The shape seed a trial of ``seed`` uses on ``split`` (``seeding.shape_seed_for_trial``)."""
+    return shape_seed_for_trial(task.test_seeds if split == "test" else task.train_seeds, seed)
 
 
 def _pose_error(T_est: np.ndarray, T_true: np.ndarray, symmetry, center: np.ndarray) -> tuple[float, float]:
@@ -101,10 +98,6 @@ def ground_truth(scene: Scene) -> GroundTruth:
     return GroundTruth(Ta, Tb, Ta[:3, :3] @ scene.center_a_local + Ta[:3, 3], Tb[:3, :3] @ scene.center_b_local + Tb[:3, 3])
 
 
-def scan_rng(seed: int) -> np.random.Generator:
-    return np.random.default_rng([seed, 0x5CA4])
-
-
 def predict(setup: TrialSetup, policy: Policy) -> PosePrediction:
     """Scan + predict: only the oracles are handed the truth; every other policy gets the camera clouds alone."""
     t1 = time.perf_counter()
@@ -113,7 +106,7 @@ def predict(setup: TrialSetup, policy: Policy) -> PosePrediction:
         policy.observe_ground_truth(ground_truth(setup.scene))
         cloud_a = cloud_b = np.zeros((0, 3))
     else:
-        from .perception import scan_clouds
+        from ..sim.perception import scan_clouds
 
         cloud_a, cloud_b = scan_clouds(setup.scene, rng=scan_rng(setup.seed))
     t2 = time.perf_counter()

@@ -23,9 +23,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from simassembly.errors import SimAssemblyError
+from ..data import robot_xml
+from ..errors import SimAssemblyError
 
-ROBOT_XML: pathlib.Path = pathlib.Path(__file__).resolve().parent.parent / "assets" / "ur5e_robotiq" / "ur5e_robotiq.xml"
+ROBOT_XML: pathlib.Path = robot_xml()
 
 ARM_JOINTS: tuple[str, ...] = (
     "shoulder_pan_joint",

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .geometry import axis_angle_to_matrix, perpendicular_basis
+from ..geometry import axis_angle_to_matrix, perpendicular_basis
 
 if TYPE_CHECKING:  # the executor imports this module; keep the import one-way at run time
     from .executor import Executor

@@ -20,10 +20,10 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from .geometry import invert_pose
+from ..geometry import invert_pose
+from ..sim.scene import Scene
 from .insertion import guarded_insert
 from .planner import Plan, Segment
-from .scene import Scene
 
 _UNSTABLE_WARNINGS = tuple(int(w) for w in (
     mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,

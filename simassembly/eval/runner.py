@@ -1,0 +1,178 @@
+"""The job runner: trials as picklable jobs, run serially or in spawned worker processes.
+
+``RunConfig`` is what one ``python -m simassembly.run`` invocation asks for; a :class:`TrialJob` is
+everything one trial needs, so a worker process can run it with nothing else. ``execute_jobs`` hands
+each result to a callback in the parent as soon as it ends, which is where results files are
+rewritten (``eval/results.py``): an interrupted run keeps what finished.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import traceback
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from ..errors import SimAssemblyError
+from ..policies import make_policy
+from ..tasks import TaskSpec, get_task
+from .trial import TrialResult, failed_result, run_trial
+
+if TYPE_CHECKING:
+    from ..policies import Policy
+    from ..sim.video import VideoSpec
+
+MAX_WORKERS = 64
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    task: str
+    policy: str = "oracle"
+    trials: int = 10
+    seed: int = 0
+    split: str = "test"
+    pose_noise: str = "30,20"
+    checkpoint: str | None = None
+    json: str | None = None
+    resume: bool = False
+    workers: int = 1
+    video: str | None = None  # folder for one mp4 per trial
+    video_camera: str = "cam_left"
+    video_size: str = "320x240"  # of each view [px]
+    video_fps: float = 20.0
+    video_wrist: bool = True
+    video_msaa: int = 0  # offscreen multisamples; 4 looks smoother and renders ~2x slower on Mesa
+
+
+class WorkerDiedError(SimAssemblyError):
+    """A worker process ended without returning its trials (crash, OOM kill)."""
+
+
+# ----------------------------------------------------------------------------- trials (serial or in workers)
+@dataclass(frozen=True)
+class TrialJob:
+    """Everything a (possibly spawned) process needs to run one trial; picklable."""
+
+    task: str
+    policy: str
+    seed: int
+    split: str = "test"
+    pose_noise: str = "30,20"
+    video: VideoSpec | None = None
+    checkpoint: str | None = None
+
+
+PolicyKey = tuple[str, str, str, str | None]  # policy, pose noise, task (learned policies load per task), checkpoint
+
+
+_WORKER_POLICIES: dict[PolicyKey, Policy] = {}  # a worker process builds each policy once
+
+
+def run_job(job: TrialJob, policies: dict[PolicyKey, Policy], on_tick: Callable | None = None) -> TrialResult:
+    """One trial, its policy from ``policies`` (built by make_policy on first use); a bug inside the
+    trial becomes an ``internal_error`` result so the other trials go on."""
+    task = get_task(job.task)
+    key = (job.policy, job.pose_noise, job.task, job.checkpoint)
+    if key not in policies:
+        policies[key] = make_policy(job.policy, pose_noise=job.pose_noise, task=job.task, checkpoint=job.checkpoint)
+    policy = policies[key]
+    video = None
+    if job.video is not None:
+        from ..sim.video import TrialVideo
+
+        video = TrialVideo(job.video, job.task, job.policy, job.seed)
+    ticks = [f for f in (video.on_tick if video else None, on_tick) if f is not None]
+    tick = ticks[0] if len(ticks) == 1 else (lambda scene: [f(scene) for f in ticks]) if ticks else None
+    try:
+        r = run_trial(task, policy, job.seed, split=job.split, on_tick=tick)
+    except KeyboardInterrupt:
+        if video:
+            video.close()
+        raise
+    except Exception as exc:
+        traceback.print_exc(file=sys.stderr)
+        r = failed_result(task, policy, job.seed, job.split, "internal_error", f"{type(exc).__name__}: {exc}")
+    if video is not None:
+        _finish_video(video, job, task, r)
+    return r
+
+
+def _finish_video(video, job: TrialJob, task: TaskSpec, r: TrialResult) -> None:
+    render_in_loop = video.render_time  # spent inside the simulate phase
+    scene = None
+    try:
+        if video.n_frames == 0:  # ended before the first tick (e.g. unreachable): a still of the start
+            from ..seeding import trial_rng
+            from ..sim.scene import build_trial_scene
+            from .trial import trial_shape_seed
+
+            scene = build_trial_scene(task, trial_shape_seed(task, job.seed, job.split), trial_rng(job.seed))
+        video.finish(r.success, r.failure, r.detail, scene=scene)
+    except Exception as exc:  # a broken video must not lose the trial
+        video.close()
+        print(f"warning: video for seed {job.seed} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+    if "simulate" in r.timings:
+        r.timings["simulate"] -= render_in_loop
+    r.timings["video"] = video.render_time
+
+
+def _worker_init() -> None:
+    # Ctrl-C reaches the whole process group: the parent handles it and ends the workers.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _worker_run(job: TrialJob) -> TrialResult:
+    return run_job(job, _WORKER_POLICIES)
+
+
+def _terminate(pool) -> None:
+    terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+    if terminate is not None:
+        terminate()
+        return
+    for p in list(getattr(pool, "_processes", {}).values()):
+        if p.is_alive():
+            p.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
+def execute_jobs(jobs: Sequence[TrialJob], workers: int, on_result: Callable[[TrialJob, TrialResult], None]) -> None:
+    """Run ``jobs`` serially (workers 1) or in ``workers`` spawned processes; ``on_result`` in the parent as each ends.
+
+    Raises KeyboardInterrupt (workers ended) or :class:`WorkerDiedError`; results already passed to
+    ``on_result`` are the caller's to keep.
+    """
+    if any(j.video is not None for j in jobs):
+        from ..sim.video import ensure_gl_backend
+
+        ensure_gl_backend()
+    if workers <= 1 or len(jobs) <= 1:
+        policies: dict[PolicyKey, Policy] = {}
+        for job in jobs:
+            on_result(job, run_job(job, policies))
+        return
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn"),
+                               initializer=_worker_init)
+    try:
+        pending = {pool.submit(_worker_run, j): j for j in jobs}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                job = pending.pop(fut)
+                try:
+                    r = fut.result()
+                except BrokenProcessPool as exc:
+                    lost = sorted(j.seed for j in [job, *pending.values()])
+                    raise WorkerDiedError(f"a worker process died ({exc}); trials of seeds {lost} did not finish") from None
+                on_result(job, r)
+    except BaseException:
+        _terminate(pool)
+        raise
+    pool.shutdown(wait=True)
