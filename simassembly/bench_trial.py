@@ -45,11 +45,10 @@ def main(argv: list[str] | None = None) -> int:
     if rtf:
         print(f"control-loop real-time factor: median {statistics.median(rtf):.1f}x (min {min(rtf):.1f}x, max {max(rtf):.1f}x)")
     # raw physics cost of the same scene
-    from .families import generate_pair
     from .seeding import trial_rng
     from .sim.scene import build_scene
 
-    pair = generate_pair(task.name, task.generator, task.test_seeds[0], task.shape_ranges)
+    pair = task.make_pair(task.test_seeds[0])
     scene = build_scene(task, pair, trial_rng(0))
     n = 2000
     ts = []
@@ -63,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.workers > 1:
         from .eval.runner import TrialJob, execute_jobs
 
-        jobs = [TrialJob(task.name, "oracle", a.seed + i) for i in range(a.trials)]
+        jobs = [TrialJob(task, "oracle", a.seed + i) for i in range(a.trials)]
         t = time.perf_counter()
         execute_jobs(jobs, a.workers, lambda job, r: None)
         par = time.perf_counter() - t

@@ -163,7 +163,7 @@ def run_robot(policies: list[str], tasks: list[str], seed: int, trials: int, wor
             entry = None if recompute else cache.load("robot", pol, t, keys[pol, t])
             have = {r["seed"]: TrialResult(**r) for r in (entry or {}).get("trials", [])}
             done[pol, t] = have
-            jobs += [TrialJob(t, pol, s, "test") for s in seeds if s not in have]
+            jobs += [TrialJob(get_task(t), pol, s, "test") for s in seeds if s not in have]
     bar = None
     if progress and jobs:
         from tqdm import tqdm
@@ -171,9 +171,9 @@ def run_robot(policies: list[str], tasks: list[str], seed: int, trials: int, wor
         bar = tqdm(total=len(jobs), desc="robot trials", unit="trial", file=sys.stderr)
 
     def record(job: TrialJob, r: TrialResult) -> None:
-        have = done[job.policy, job.task]
+        have = done[job.policy, job.task.name]
         have[r.seed] = r
-        cache.store("robot", job.policy, job.task, keys[job.policy, job.task],
+        cache.store("robot", job.policy, job.task.name, keys[job.policy, job.task.name],
                     trials=[x.to_json() for _, x in sorted(have.items())])
         if bar is not None:
             bar.update(1)
@@ -191,7 +191,7 @@ def run_pose(policies: list[str], tasks: list[str], shapes: int, data_dir: Path,
              recompute: bool) -> tuple[dict[tuple[str, str], dict], int]:
     """The pose benchmark of every learned policy on every task (the oracle has no pose row);
     also returns how many benchmarks this call ran."""
-    from .bench_pose import measure
+    from .eval.pose_benchmark import measure
 
     out, ran = {}, 0
     for pol in policies:
@@ -446,7 +446,7 @@ the test shapes; pose benchmark on {a.shapes} test shapes per task.
 
 ## Pose benchmark (test shapes)
 
-RMSE(T) of the object's centre, RMSE(R) over symmetry-aligned Euler angles (DESIGN.md §7), Chamfer
+RMSE(T) of the object's centre, RMSE(R) over symmetry-aligned Euler angles (docs/design.md, "Learning"), Chamfer
 distance (CD, mean squared nearest distance both ways) between the cloud moved by the predicted and the
 true pose. Per-object (A, B) figures and latency are in `pose.csv`.
 

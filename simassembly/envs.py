@@ -17,7 +17,7 @@ Joint level (``<Task>Joint-v0``): action ``[q_target (6) [rad], gripper (1) in
 ``{"qpos", "qvel", "gripper_gap", "cloud_a", "cloud_b"}`` (clouds rescanned at
 each step, smaller renders), plus ``image`` (H,W,3) uint8 from ``cam_left``
 with ``images=True``. Reward 1.0 and termination once A sits assembled in B
-(pose tolerance and task predicate, :func:`simassembly.checks.check_assembly`);
+(pose tolerance and task predicate, :func:`simassembly.eval.checks.check_assembly`);
 truncated after ``max_steps``.
 """
 
@@ -184,7 +184,7 @@ class JointAssemblyEnv(gym.Env):
             raise SimAssemblyError("call reset() before step()")
         a = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
         g = robot.GRIPPER_OPEN + float(a[6]) * (robot.GRIPPER_CLOSED - robot.GRIPPER_OPEN)
-        n = max(1, int(round(self.control_period / self._executor.cfg.control_dt)))
+        n = max(1, int(round(self.control_period / self._executor.control_dt)))
         unstable = None
         for _ in range(n):
             unstable = self._executor.step(a[:6], g)
@@ -192,7 +192,7 @@ class JointAssemblyEnv(gym.Env):
                 break
         self._steps += 1
         s = self._setup.scene
-        chk = check_assembly(s.pose_a(), s.pose_b(), s.pair, self.task.generator, self.task.success)
+        chk = check_assembly(s.pose_a(), s.pose_b(), s.pair, self.task)
         terminated = bool(chk.success) or unstable is not None
         truncated = (not terminated) and self._steps >= self.max_steps
         info = {"unstable": unstable, "t_err_mm": chk.t_err * 1000, "r_err_deg": float(np.degrees(chk.r_err))}

@@ -2,7 +2,7 @@
 
     python -m simassembly.regress [--policies oracle] [--tasks cup,plug] [--baseline PATH] [--workers 2]
 
-The baseline (default ``simassembly/baselines/success.json``) holds, per policy
+The baseline (default ``simassembly/data/success_baseline.json``) holds, per policy
 and task, the seed range and the success count it reached::
 
     {"tolerance": 1,
@@ -128,12 +128,11 @@ def load_baseline(path: Path, policies: list[str] | None = None, tasks: list[str
 
 def run_gate(rows: list[GateRow], workers: int, progress: bool = True) -> None:
     """Run every row's trials in one pool; fills ``row.results`` in seed order."""
-    for row in rows:
-        get_task(row.task)  # a malformed task file fails before the pool starts
+    specs = {row.task: get_task(row.task) for row in rows}  # a malformed task file fails before the pool starts
     jobs, owner = [], {}
     for row in rows:
         for s in range(row.seed, row.seed + row.trials):
-            job = TrialJob(row.task, row.policy, s, "test", row.pose_noise)
+            job = TrialJob(specs[row.task], row.policy, s, "test", row.pose_noise)
             jobs.append(job)
             owner[job] = row
     bar = None

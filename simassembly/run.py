@@ -112,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     if cfg.json and not cfg.resume and Path(cfg.json).exists():
         print(f"note: overwriting {cfg.json} (use --resume to continue it)", file=sys.stderr)
     have = {r.seed for r in done}
-    jobs = [TrialJob(cfg.task, cfg.policy, s, cfg.split, cfg.pose_noise, vspec, cfg.checkpoint)
+    jobs = [TrialJob(task, cfg.policy, s, cfg.split, cfg.pose_noise, vspec, cfg.checkpoint)
             for s in range(cfg.seed, cfg.seed + cfg.trials) if s not in have]
     if cfg.resume:
         print(f"resuming {cfg.json}: {len(done)} of {cfg.trials} trials done, {len(jobs)} to run", file=sys.stderr)

@@ -32,9 +32,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .dataset import DEFAULT_DIR, check_digest, dataset_path, load_dataset
 from .errors import ConfigError, SimAssemblyError
+from .eval.datasets import DEFAULT_DIR, check_digest, dataset_path, load_dataset
 from .geometry import Symmetry, make_pose, random_rotation
+from .learning.checkpoints import FORMAT
 from .learning.models import arch_of, build_network
 from .learning.rotations import SymmetryBatch
 from .learning.se3assembly import SE3AssemblyConfig
@@ -163,7 +164,7 @@ def evaluate(net, val: PairSamples, cfg: TwoStepConfig, rng: np.random.Generator
 
 
 def save_policy(path: Path, net, cfg: TrainConfig, info: dict) -> None:
-    payload = {"format": "simassembly-twobytwo-v1", "arch": cfg.arch, "model_config": dataclasses.asdict(cfg.model),
+    payload = {"format": FORMAT, "arch": cfg.arch, "model_config": dataclasses.asdict(cfg.model),
                "train_config": {k: v for k, v in dataclasses.asdict(cfg).items() if k != "model"},
                "state_dict": {k: v.half() if v.is_floating_point() else v for k, v in net.state_dict().items()},
                "info": info}
@@ -206,7 +207,7 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
     rng = np.random.default_rng(cfg.seed)
     prior_minutes, prior_steps = 0.0, 0
     if cfg.init and not ckpt.exists():
-        from .policies.learned import load_network
+        from .learning.checkpoints import load_network
 
         src, payload = load_network(Path(cfg.init))
         from .learning.models import config_from_dict

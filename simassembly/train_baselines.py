@@ -1,9 +1,9 @@
-"""Train the comparison set (issue 4): the SE(3)-Assembly baseline and the 2BY2 ablations, equal step budgets.
+"""Train the comparison set: the SE(3)-Assembly baseline and the 2BY2 ablations, equal step budgets.
 
     python -m simassembly.train_baselines [--tasks cup,flower,bread,plug] [--policies all] [--steps 600]
                                           [--workers 2] [--force]
 
-Every policy in :data:`simassembly.policies.twobytwo.LEARNED` except the
+Every policy in :data:`simassembly.policies.learned.LEARNED` except the
 shipped ``twobytwo`` gets one checkpoint per task in its folder under
 ``policies/``, trained by ``python -m simassembly.train`` with that policy's
 flags, the same data, batch and a *fixed step budget* (so the budget is equal

@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 
 from simassembly.eval.checks import check_assembly
-from simassembly.families import generate_pair
 from simassembly.geometry import axis_angle_to_matrix, make_pose, rot_z
 from simassembly.tasks import get_task, task_names
 
 
 def _pair(name):
     task = get_task(name)
-    return task, generate_pair(task.name, task.generator, task.test_seeds[0], task.shape_ranges)
+    return task, task.make_pair(task.test_seeds[0])
 
 
 def _world_b(task):
@@ -26,7 +25,7 @@ def _world_b(task):
 def test_canonical_assembled_state_passes(name):
     task, pair = _pair(name)
     Tb = _world_b(task)
-    res = check_assembly(Tb, Tb, pair, task.generator, task.success)
+    res = check_assembly(Tb, Tb, pair, task)
     assert res.success, res
     assert res.t_err == 0.0 and res.r_err < 1e-7
 
@@ -41,7 +40,7 @@ def test_20mm_displacement_fails(name, k):
     Tb = _world_b(task)
     d = DIRECTIONS[k] / np.linalg.norm(DIRECTIONS[k])
     Ta = Tb @ make_pose(translation=0.020 * d)  # displaced in B's canonical frame
-    res = check_assembly(Ta, Tb, pair, task.generator, task.success)
+    res = check_assembly(Ta, Tb, pair, task)
     assert not res.success, f"{name}: 20 mm along {d} passed"
 
 
@@ -56,7 +55,7 @@ def test_15deg_tilt_fails(name, axis):
     Ta = Tb @ make_pose(R, c - R @ c)
     if pair.symmetry_a.rotation_error(R, np.eye(3)) < math.radians(1):
         pytest.skip("this rotation is a symmetry of A")
-    res = check_assembly(Ta, Tb, pair, task.generator, task.success)
+    res = check_assembly(Ta, Tb, pair, task)
     assert not res.success, f"{name}: 15 deg about {axis} passed"
 
 
@@ -66,5 +65,5 @@ def test_a_resting_on_its_support_fails(name):
     Tb = _world_b(task)
     T_support = make_pose(rot_z(0.3), [0.45, 0.2, 0.0])
     Ta = T_support @ pair.rest_poses[0].T_support_a
-    res = check_assembly(Ta, Tb, pair, task.generator, task.success)
+    res = check_assembly(Ta, Tb, pair, task)
     assert not res.success and res.failure is not None

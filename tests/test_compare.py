@@ -95,7 +95,7 @@ def test_missing_checkpoint_says_how_to_train_it(tmp_path, monkeypatch, capsys):
 
 def test_pose_table_for_a_learned_policy(tmp_path, monkeypatch):
     """A tiny two-step checkpoint in a temporary policies/ folder: pose rows per object and the mean."""
-    from simassembly.dataset import build_dataset, dataset_path
+    from simassembly.eval.datasets import build_dataset, dataset_path
     from simassembly.learning.twostep import TwoStepConfig
     from simassembly.policies import learned as twobytwo
     from simassembly.tasks import get_task

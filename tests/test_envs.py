@@ -18,6 +18,7 @@ def test_every_task_has_both_envs():
     assert ids <= set(gym.registry)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env_id", env_ids())
 def test_check_env(env_id):
     kwargs = {"n_points": 64} if "Joint" in env_id else {"n_points": 128}
@@ -26,6 +27,7 @@ def test_check_env(env_id):
     env.close()
 
 
+@pytest.mark.slow
 def test_pose_env_with_true_poses_succeeds_and_seeding_repeats():
     env = gym.make("simassembly/Bread-v0", n_points=128).unwrapped
     obs1, info1 = env.reset(seed=5)

@@ -6,8 +6,11 @@ import dataclasses
 
 import pytest
 
+from simassembly.control.insertion import GuardedInsertion
+from simassembly.control.planner import PlannerConfig, plan_assembly
+from simassembly.control.trajectory import Phase, Segment
 from simassembly.errors import ConfigError
-from simassembly.eval.trial import run_trial
+from simassembly.eval.trial import run_trial, setup_trial
 from simassembly.geometry import invert_pose, make_pose
 from simassembly.policies.base import Policy, PosePrediction
 from simassembly.tasks import InsertionSpec, get_task, load_task_file
@@ -41,6 +44,24 @@ def test_search_finds_a_hole_the_straight_insertion_misses():
     assert "search" in with_search.detail and "push" in with_search.detail
     straight = run_trial(dataclasses.replace(task, insertion=InsertionSpec()), SocketOffPolicy(off), seed=2)
     assert not straight.success and straight.failure == "pins_not_inserted", straight.detail
+
+
+def test_the_plan_ends_in_one_guarded_insertion_step_only_with_a_search_radius():
+    """The search step owns insert, release and retreat; without a search radius they are three plain segments."""
+    task = get_task("plug")
+    setup = setup_trial(task, 2)
+    s = setup.scene
+    q0 = s.data.qpos[s.robot_ids.arm_qpos_adr].copy()
+    cfg = PlannerConfig(retreat_distance=0.08)
+    search = plan_assembly(task, setup.pair, s.pose_a(), s.pose_b(), q0, cfg)
+    last = search.steps[-1]
+    assert isinstance(last, GuardedInsertion) and last.phases == (Phase.INSERT, Phase.RELEASE, Phase.RETREAT)
+    assert last.retreat_distance == cfg.retreat_distance and last.radius == task.insertion.search_radius
+    assert all(isinstance(x, Segment) for x in search.steps[:-1])
+    straight = plan_assembly(dataclasses.replace(task, insertion=InsertionSpec()), setup.pair, s.pose_a(), s.pose_b(), q0, cfg)
+    assert all(isinstance(x, Segment) for x in straight.steps)
+    assert [x.phase for x in straight.steps] == list(Phase)
+    assert straight.duration == pytest.approx(search.duration)  # same planned segments, grouped differently
 
 
 def test_search_gives_up_beyond_its_radius():

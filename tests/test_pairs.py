@@ -2,30 +2,30 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
-import time
-import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 
 from simassembly.errors import ConfigError, UnknownNameError
-from simassembly.families import DEFAULT_RANGES, GENERATORS, generate_pair
+from simassembly.families import generate_pair, get_family
 from simassembly.families.base import Part
 from simassembly.families.collision import collision_parts, convex_parts
 from simassembly.families.primitives import box, intersection_volume, union
 from simassembly.geometry import axis_angle_to_matrix, make_pose, transform_points
+from simassembly.hardware import PAD_HALF_LENGTH, PAD_HALF_WIDTH
+from simassembly.tasks import get_task, task_names
 
-TASKS = sorted(GENERATORS)
+TASKS = task_names()  # generic checks: every task file, so a new family is covered with no edit here
+FAMILY_TASKS = ["cup", "flower", "bread", "plug"]  # the checks below that know a family's own geometry
 SEEDS = [0, 1, 7]
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @functools.cache
 def pair(task: str, seed: int):
-    return generate_pair(task, task, seed, {})
+    return get_task(task).make_pair(seed)
 
 
 def _parts(p):
@@ -83,7 +83,7 @@ def test_assembled_frame_and_annotations(task, seed):
     p = pair(task, seed)
     a, b = p.a.mesh, p.b.mesh
     assert intersection_volume(a, b) < 1e-8  # < 10 mm^3: touching faces only
-    if task == "plug":
+    if get_task(task).mount == "wall":
         assert abs(b.bounds[0][1]) < 1e-12 and np.allclose(p.insertion_axis, [0, -1, 0])
         assert abs(b.centroid[0]) < 1e-6 and abs(b.centroid[2]) < 1e-6
     else:
@@ -95,7 +95,7 @@ def test_assembled_frame_and_annotations(task, seed):
         R = g.T_a_tcp[:3, :3]
         assert np.allclose(R.T @ R, np.eye(3), atol=1e-9) and np.linalg.det(R) > 0.999
         assert 0 < g.width <= 0.080
-    assert set(p.params) == set(DEFAULT_RANGES[task])
+    assert set(get_family(get_task(task).family).shape_keys) <= set(p.params)
     for rp in p.rest_poses:
         a_rest = a.copy().apply_transform(rp.T_support_a)
         assert a_rest.bounds[0][2] >= -1e-6  # nothing below the table
@@ -107,45 +107,45 @@ def test_assembled_frame_and_annotations(task, seed):
         for g in p.grasps:  # a top-down grasp in every rest pose
             T = rp.T_support_a @ g.T_a_tcp
             assert T[2, 2] < -0.999
-            assert T[2, 3] - 0.01875 >= 0.005  # pads' lowest point above the table
-
-
-EXPECTED_FEATURES = {
-    "cup": {"rim_z", "cup_inner_radius", "lid_seat_z", "lip_depth"},
-    "flower": {"rim_z", "neck_inner_radius", "neck_bottom_z", "stem_bottom_z"},
-    "bread": {"slot_top_z", "slot_floor_z", "slot_half_x", "slot_half_y", "bread_height"},
-    "plug": {"socket_face_y", "pin_length", "hole_depth", "pin_half_x", "pin_half_z", "pin_offset_x"},
-}
+            assert T[2, 3] - PAD_HALF_LENGTH >= 0.005  # pads' lowest point above the table
 
 
 @pytest.mark.parametrize("task", TASKS)
+def test_features_are_the_familys_typed_dataclass(task):
+    fam = get_family(get_task(task).family)
+    for seed in SEEDS:
+        f = pair(task, seed).features
+        assert isinstance(f, fam.Features)
+        assert all(np.all(np.isfinite(getattr(f, fl.name))) for fl in dataclasses.fields(f))
+
+
+@pytest.mark.parametrize("task", FAMILY_TASKS)
 def test_features_and_task_specific_clearances(task):
     for seed in SEEDS:
         p = pair(task, seed)
         f = p.features
-        assert EXPECTED_FEATURES[task] <= set(f)
         g = p.grasps[0].T_a_tcp
         if task == "cup":
-            assert abs(f["lid_seat_z"] - f["rim_z"]) < 1e-12 and abs(p.b.mesh.bounds[1][2] - f["rim_z"]) < 1e-9
-            disc_top = f["lid_seat_z"] + p.params["lid_thickness"]
-            assert g[2, 3] - 0.01875 >= disc_top + 0.003  # pads clear the disc
-            assert g[2, 3] - 0.01875 < f["knob_top_z"] - 0.012  # ... and still hold > 12 mm of knob
+            assert abs(f.lid_seat_z - f.rim_z) < 1e-12 and abs(p.b.mesh.bounds[1][2] - f.rim_z) < 1e-9
+            disc_top = f.lid_seat_z + p.params["lid_thickness"]
+            assert g[2, 3] - PAD_HALF_LENGTH >= disc_top + 0.003  # pads clear the disc
+            assert g[2, 3] - PAD_HALF_LENGTH < f.knob_top_z - 0.012  # ... and still hold > 12 mm of knob
         elif task == "flower":
             for gr in p.grasps:
                 z = gr.T_a_tcp[2, 3]
-                assert z - 0.011 >= f["rim_z"] + 0.015 - 1e-9 and z <= f["head_bottom_z"] - 0.030 + 1e-9
-            assert f["neck_bottom_z"] < f["rim_z"]
-            assert abs(p.a.mesh.bounds[0][2] - f["stem_bottom_z"]) < 1e-9
+                assert z - PAD_HALF_WIDTH >= f.rim_z + 0.015 - 1e-9 and z <= f.head_bottom_z - 0.030 + 1e-9
+            assert f.neck_bottom_z < f.rim_z
+            assert abs(p.a.mesh.bounds[0][2] - f.stem_bottom_z) < 1e-9
         elif task == "bread":
-            assert abs(p.a.mesh.bounds[0][2] - f["slot_floor_z"]) < 1e-9  # bottom on the slot floor
-            assert g[2, 3] - 0.01875 >= f["slot_top_z"] + 0.008  # pads clear the toaster top
-            assert 0.010 <= f["bread_top_z"] - g[2, 3] <= 0.012
+            assert abs(p.a.mesh.bounds[0][2] - f.slot_floor_z) < 1e-9  # bottom on the slot floor
+            assert g[2, 3] - PAD_HALF_LENGTH >= f.slot_top_z + 0.008  # pads clear the toaster top
+            assert 0.010 <= f.bread_top_z - g[2, 3] <= 0.012
         elif task == "plug":
-            assert f["hole_depth"] >= f["pin_length"] + 0.002
-            assert abs(p.a.mesh.bounds[0][1] - (f["socket_face_y"] - f["pin_length"])) < 1e-9
+            assert f.hole_depth >= f.pin_length + 0.002
+            assert abs(p.a.mesh.bounds[0][1] - (f.socket_face_y - f.pin_length)) < 1e-9
             body_bottom = -0.5 * p.params["body_height"]
-            assert g[2, 3] - 0.01875 >= body_bottom + 0.004
-            assert g[1, 3] - 0.011 >= f["socket_face_y"] + 0.005
+            assert g[2, 3] - PAD_HALF_LENGTH >= body_bottom + 0.004
+            assert g[1, 3] - PAD_HALF_WIDTH >= f.socket_face_y + 0.005
 
 
 # ----------------------------------------------------- a wrong pose must not fit
@@ -158,7 +158,7 @@ DISPLACEMENTS = {
 }
 
 
-@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("task", FAMILY_TASKS)
 def test_displaced_a_collides_with_b(task):
     """A moved 20 mm sideways or turned 15 deg about its centroid overlaps B (> 50 mm^3)."""
     for seed in SEEDS:
@@ -212,46 +212,56 @@ def test_mujoco_collision_pieces_assembled(task):
 
 @pytest.mark.parametrize("task", TASKS)
 def test_seeds_are_deterministic_and_distinct(task):
-    p1, p2 = generate_pair(task, task, 3, {}), generate_pair(task, task, 3, {})
+    p1, p2 = get_task(task).make_pair(3), get_task(task).make_pair(3)  # two generations, not the cache
+    assert p1 is not p2
     for x, y in zip(_parts(p1), _parts(p2), strict=False):
         assert np.array_equal(x.mesh.vertices, y.mesh.vertices) and np.array_equal(x.mesh.faces, y.mesh.faces)
         for u, w in zip(x.collision, y.collision, strict=False):
             assert np.array_equal(u.vertices, w.vertices)
     assert p1.params == p2.params and p1.features == p2.features
-    p3 = generate_pair(task, task, 4, {})
+    p3 = get_task(task).make_pair(4)
     assert p3.params != p1.params
     assert not np.allclose(p3.b.mesh.bounds, p1.b.mesh.bounds) or not np.allclose(p3.a.mesh.bounds, p1.a.mesh.bounds)
 
 
 @pytest.mark.parametrize("task", TASKS)
-def test_task_file_ranges_are_accepted(task):
-    spec = tomllib.loads((ROOT / "tasks" / f"{task}.toml").read_text())
-    shape = spec["shape"]
-    assert set(shape) == set(DEFAULT_RANGES[task])
-    p = generate_pair(spec["name"], spec["generator"], 11, shape)
-    assert p.task == spec["name"]
-    for k, (lo, hi) in shape.items():
-        if k in ("stem_length", "slot_depth", "socket_thickness"):
-            continue  # may be adjusted for the grasp / hole depth (documented)
-        assert lo <= p.params[k] <= hi
+def test_task_file_ranges_are_the_only_ranges(task):
+    """The task file's [shape] gives every key of its family and nothing else; draws stay inside it."""
+    spec = get_task(task)
+    assert list(spec.shape_ranges) == list(get_family(spec.family).shape_keys)
+    p = spec.make_pair(11)
+    assert p.task == spec.name and p.shape_seed == 11
+    adjusted = {"stem_length", "slot_depth", "socket_thickness"}  # may be raised for the grasp / hole depth (documented)
+    for k, (lo, hi) in spec.shape_ranges.items():
+        if k not in adjusted:
+            assert lo <= p.params[k] <= hi
 
 
-def test_ranges_validation_and_defaults():
+def test_plug_pairs_have_the_task_files_hole_clearance():
+    """No generator default can disagree with the task file: the plug's holes are 0.3-0.6 mm per side."""
+    spec = get_task("plug")
+    lo, hi = spec.shape_ranges["hole_clearance"]
+    for seed in SEEDS:
+        f = pair("plug", seed).features
+        assert lo - 1e-12 <= f.hole_half_x - f.pin_half_x <= hi + 1e-12
+
+
+def test_ranges_validation():
+    cup = dict(get_task("cup").shape_ranges)
     with pytest.raises(UnknownNameError, match="valid choices"):
-        generate_pair("x", "teapot", 0, {})
+        generate_pair("teapot", 0, cup)
     with pytest.raises(ConfigError, match="rim_radius"):
-        generate_pair("cup", "cup", 0, {"rim_radius": [0.03, 0.04]})
-    with pytest.raises(ConfigError, match="height"):
-        generate_pair("cup", "cup", 0, {"height": [0.11, 0.08]})
-    with pytest.raises(ConfigError, match="height"):
-        generate_pair("cup", "cup", 0, {"height": [0.1]})
-    with pytest.raises(ConfigError, match="height"):
-        generate_pair("cup", "cup", 0, {"height": ["a", "b"]})
+        generate_pair("cup", 0, {**cup, "rim_radius": [0.03, 0.04]})
+    with pytest.raises(ConfigError, match="'height' has no range"):
+        generate_pair("cup", 0, {k: v for k, v in cup.items() if k != "height"})
+    for bad in ([0.11, 0.08], [0.1], ["a", "b"], [float("nan"), 0.1], [-0.1, 0.1], [True, False]):
+        with pytest.raises(ConfigError, match="height"):
+            generate_pair("cup", 0, {**cup, "height": bad})
     with pytest.raises(ConfigError):
-        generate_pair("cup", "cup", -1, {})
+        generate_pair("cup", -1, cup)
     # a narrowed range is honoured and leaves the other keys' draws alone
-    base = generate_pair("cup", "cup", 5, {})
-    fixed = generate_pair("cup", "cup", 5, {"height": [0.1, 0.1]})
+    base = generate_pair("cup", 5, cup)
+    fixed = generate_pair("cup", 5, {**cup, "height": [0.1, 0.1]})
     assert fixed.params["height"] == 0.1
     assert all(fixed.params[k] == base.params[k] for k in base.params if k != "height")
 
@@ -265,28 +275,31 @@ def _small_concave_mesh() -> trimesh.Trimesh:
 
 def test_coacd_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("SIMASSEMBLY_CACHE", str(tmp_path))
+    import coacd
+
+    runs = []
+    real_run = coacd.run_coacd
+    monkeypatch.setattr(coacd, "run_coacd", lambda *a, **k: runs.append(1) or real_run(*a, **k))
     mesh = _small_concave_mesh()
-    t0 = time.perf_counter()
     first = convex_parts(mesh, threshold=0.05)
-    t_compute = time.perf_counter() - t0
     assert first and all(pc.is_convex for pc in first)
+    assert len(runs) == 1
     files = list((tmp_path / "coacd").glob("*.npz"))
     assert len(files) == 1 and not list((tmp_path / "coacd").glob("*.tmp"))
-    t0 = time.perf_counter()
     second = convex_parts(mesh, threshold=0.05)
-    t_load = time.perf_counter() - t0
-    assert t_load < 0.1 and t_load < t_compute
+    assert len(runs) == 1  # a cache hit: CoACD did not run again
     assert len(second) == len(first)
     for u, w in zip(first, second, strict=False):
         assert np.array_equal(u.vertices, w.vertices) and np.array_equal(u.faces, w.faces)
     # a corrupt cache file is recomputed
     files[0].write_bytes(b"garbage")
     again = convex_parts(mesh, threshold=0.05)
-    assert len(again) == len(first)
+    assert len(runs) == 2 and len(again) == len(first)
     # collision_parts: exact pieces when given, CoACD (cached) otherwise
     exact = Part("l", mesh, 0.1, collision=(mesh.convex_hull,))
     assert collision_parts(exact) == [exact.collision[0]]
     assert len(collision_parts(Part("l", mesh, 0.1))) == len(first)
+    assert len(runs) == 2
 
 
 # ------------------------------------------------------------------ rest physics

@@ -87,6 +87,7 @@ def test_resume_refuses_another_run(tmp_path, capsys):
     out.write_text(before)
 
 
+@pytest.mark.slow
 def test_resume_skips_seeds_in_the_file(tmp_path):
     out = tmp_path / "r.json"
     _fake_results(out, RunConfig(task="bread", trials=2), [0])
@@ -117,6 +118,7 @@ def test_malformed_task_file_exit_2(tmp_path, monkeypatch, capsys):
     assert out.read_text() == "keep me"
 
 
+@pytest.mark.slow
 def test_unstable_trial_is_a_recorded_failure_and_the_run_goes_on(tmp_path, monkeypatch):
     real = run_mod.run_trial
 
@@ -139,6 +141,7 @@ def test_unstable_trial_is_a_recorded_failure_and_the_run_goes_on(tmp_path, monk
     assert t1["success"] and t1["seed"] == 1
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_with_every_seed_once(tmp_path):
     out = tmp_path / "r.json"
     cmd = [sys.executable, "-m", "simassembly.run", "--task", "bread", "--trials", "3", "--json", str(out)]
@@ -159,6 +162,7 @@ def test_killed_run_resumes_with_every_seed_once(tmp_path):
     assert final[: len(first)] == first  # finished trials kept as they were
 
 
+@pytest.mark.slow
 def test_ctrl_c_with_workers_keeps_finished_trials(tmp_path):
     out = tmp_path / "r.json"
     cmd = [sys.executable, "-m", "simassembly.run", "--task", "bread", "--trials", "6", "--workers", "2", "--json", str(out)]
@@ -186,6 +190,7 @@ def _comparable(path: Path) -> list[str]:
     return [json.dumps({k: v for k, v in t.items() if k != "timings"}, sort_keys=True) for t in _trials(path)]
 
 
+@pytest.mark.slow
 def test_workers_give_the_serial_results_in_seed_order(tmp_path):
     args = ["--task", "bread", "--policy", "noisy-oracle", "--pose-noise", "3,2", "--trials", "2", "--seed", "6"]
     assert run_main([*args, "--json", str(tmp_path / "serial.json")]) == 0

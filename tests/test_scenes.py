@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from simassembly.eval.trial import trial_rng
-from simassembly.families import generate_pair
 from simassembly.sim import robot
 from simassembly.sim.scene import build_scene, export_scene
 from simassembly.tasks import get_task, task_names
@@ -14,7 +13,7 @@ from simassembly.tasks import get_task, task_names
 @pytest.mark.parametrize("name", task_names())
 def test_scene_builds_resets_and_steps(name):
     task = get_task(name)
-    pair = generate_pair(task.name, task.generator, task.test_seeds[0], task.shape_ranges)
+    pair = task.make_pair(task.test_seeds[0])
     scene = build_scene(task, pair, trial_rng(0))
     m, d = scene.model, scene.data
     for cam in ("cam_left", "cam_right"):
@@ -34,7 +33,7 @@ def test_scene_builds_resets_and_steps(name):
 
 def test_same_seed_same_scene():
     task = get_task("bread")
-    pair = generate_pair(task.name, task.generator, task.test_seeds[0], task.shape_ranges)
+    pair = task.make_pair(task.test_seeds[0])
     a = build_scene(task, pair, trial_rng(3))
     b = build_scene(task, pair, trial_rng(3))
     c = build_scene(task, pair, trial_rng(4))
@@ -44,7 +43,7 @@ def test_same_seed_same_scene():
 
 def test_export_is_self_contained(tmp_path):
     task = get_task("plug")
-    pair = generate_pair(task.name, task.generator, task.test_seeds[0], task.shape_ranges)
+    pair = task.make_pair(task.test_seeds[0])
     scene = build_scene(task, pair, trial_rng(1), settle_s=0.0)
     path = export_scene(scene, tmp_path / "out")
     moved = tmp_path / "moved"

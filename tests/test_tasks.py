@@ -1,6 +1,7 @@
 """Task files: every shipped task parses; malformed files get clear errors."""
 
 import math
+import pathlib
 
 import pytest
 
@@ -31,29 +32,52 @@ def test_unknown_task_lists_choices():
     assert "'toast'" in msg and all(n in msg for n in REQUIRED)
 
 
-GOOD = """
-name = "x"
-generator = "cup"
-mount = "table"
-[split]
-train = [0, 10]
-test = [10, 20]
-"""
+CUP = (pathlib.Path(get_task("cup").path)).read_text()
+GOOD = CUP.replace('name = "cup"', 'name = "x"')
+
+
+def _load(tmp_path, text, name="x"):
+    p = tmp_path / f"{name}.toml"
+    p.write_text(text)
+    return p, load_task_file(p)
+
+
+def test_a_copy_of_a_shipped_task_loads(tmp_path):
+    _, t = _load(tmp_path, GOOD)
+    assert t.family == "cup" and t.shape_ranges == get_task("cup").shape_ranges
 
 
 @pytest.mark.parametrize(
     "text, needle",
     [
         (GOOD.replace('mount = "table"', 'mount = "ceiling"'), "ceiling"),
-        (GOOD.replace("test = [10, 20]", "test = [5, 20]"), "overlaps"),
-        (GOOD.replace("test = [10, 20]", "test = [20, 10]"), "split.test"),
-        (GOOD + "\n[initial_pose]\nb_x = [0.6, 0.5]\n", "lower bound"),
-        (GOOD + "\n[initial_pose]\nb_q = [0.5, 0.6]\n", "b_q"),
-        (GOOD + "\n[success]\nmax_rotation_deg = -1\n", "max_rotation_deg"),
+        (GOOD.replace('family = "cup"', 'family = "teapot"'), "teapot"),
+        (GOOD.replace('family = "cup"', "family = 3"), "family"),
+        (GOOD.replace('name = "x"', 'name = "y"'), "does not match the file name"),
+        (GOOD.replace("test = [10000, 10020]", "test = [100, 600]"), "overlaps"),
+        (GOOD.replace("test = [10000, 10020]", "test = [10020, 10000]"), "split.test"),
+        (GOOD.replace("test = [10000, 10020]", "test = [true, 10020]"), "split.test"),
+        (GOOD.replace("test = [10000, 10020]", "test = [-5, 0]"), "split.test"),
+        (GOOD.replace("b_x = [0.50, 0.60]", "b_x = [0.6, 0.5]"), "lower bound"),
+        (GOOD.replace("b_x = [0.50, 0.60]", "b_q = [0.5, 0.6]"), "b_q"),
+        (GOOD.replace("b_x = [0.50, 0.60]", "b_x = [0.5, nan]"), "finite"),
+        (GOOD.replace("b_x = [0.50, 0.60]", "b_x = true"), "initial_pose.b_x"),
+        (GOOD.replace("max_rotation_deg = 10.0", "max_rotation_deg = -1"), "max_rotation_deg"),
+        (GOOD.replace("max_rotation_deg = 10.0", "max_rotation_deg = inf"), "max_rotation_deg"),
+        (GOOD.replace("max_translation_mm = 10.0", 'max_translation_mm = "10"'), "max_translation_mm"),
+        (GOOD.replace("seat_tolerance_mm = 3.0", "seat_tol = 3.0"), "seat_tol"),  # unknown key, valid ones listed
+        (GOOD.replace("seat_tolerance_mm = 3.0", ""), "success.seat_tolerance_mm is missing"),
+        (GOOD.replace("height = [0.08, 0.11]", "height = [0.11, 0.08]"), "height"),
+        (GOOD.replace("height = [0.08, 0.11]", "height = [-0.1, 0.11]"), "height"),
+        (GOOD.replace("height = [0.08, 0.11]", ""), "'height' has no range"),
+        (GOOD.replace("height = [0.08, 0.11]", "height = [0.08, 0.11]\nrim_radius = [0.03, 0.04]"), "rim_radius"),
+        (GOOD.replace("[physics]", "[physics]") + "\n[physics]\nnoslip_iterations = 1.5\n", "noslip_iterations"),
+        (GOOD + "\n[insertion]\nsearch_radius_mm = 500\n", "insertion.search_radius_mm"),
         ("bogus = 1\n" + GOOD, "bogus"),
-        (GOOD + "\nvalid = [0, 3]\n", "split.valid"),
+        (GOOD.replace("[split]", "[split]\nvalid = [0, 3]"), "split.valid"),
         ("name = [", "cannot read"),
-        (GOOD.replace('generator = "cup"\n', ""), "generator"),
+        (GOOD.replace('family = "cup"', ""), "'family'"),
+        (GOOD.replace("[success]", "[nosuccess]"), "nosuccess"),
     ],
 )
 def test_malformed_task_files(tmp_path, text, needle):
@@ -64,8 +88,41 @@ def test_malformed_task_files(tmp_path, text, needle):
     assert needle in str(e.value) and str(p) in str(e.value)
 
 
-def test_degrees_become_radians(tmp_path):
+def test_a_shape_that_cannot_be_built_fails_at_load(tmp_path):
+    """Valid numbers that make no pair (a lid lip wider than the cup) fail when the file is loaded, naming it."""
+    text = GOOD.replace("lip_clearance = [0.0015, 0.0025]", "lip_clearance = [0.2, 0.3]")
     p = tmp_path / "x.toml"
-    p.write_text(GOOD + "\n[initial_pose]\nb_yaw_deg = [-90, 90]\n")
-    t = load_task_file(p)
+    p.write_text(text)
+    with pytest.raises(ConfigError) as e:
+        load_task_file(p)
+    assert str(p) in str(e.value)
+
+
+def test_an_initial_pose_that_cannot_be_drawn_fails_at_load(tmp_path):
+    text = GOOD.replace("a_x = [0.38, 0.52]", "a_x = [0.55, 0.55]").replace("a_y = [0.10, 0.28]", "a_y = [-0.2, -0.2]")
+    text = text.replace("b_x = [0.50, 0.60]", "b_x = [0.55, 0.55]").replace("b_y = [-0.30, -0.12]", "b_y = [-0.2, -0.2]")
+    p = tmp_path / "x.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError, match="initial pose"):
+        load_task_file(p)
+
+
+def test_missing_tasks_folder_is_named(tmp_path, monkeypatch):
+    monkeypatch.setenv("SIMASSEMBLY_TASKS_DIR", str(tmp_path / "nowhere"))
+    with pytest.raises(ConfigError, match="nowhere.*does not exist"):
+        task_names()
+
+
+def test_task_is_read_once_per_process(tmp_path, monkeypatch):
+    p, _ = _load(tmp_path, GOOD)
+    monkeypatch.setenv("SIMASSEMBLY_TASKS_DIR", str(tmp_path))
+    first = get_task("x")
+    p.write_text(GOOD.replace("max_translation_mm = 10.0", "max_translation_mm = 99.0"))
+    assert get_task("x") is first and first.success.max_translation == pytest.approx(0.010)
+
+
+def test_degrees_become_radians(tmp_path):
+    _, t = _load(tmp_path, GOOD.replace("b_yaw_deg = [-30, 30]", "b_yaw_deg = [-90, 90]"))
     assert t.initial_pose.b_yaw == pytest.approx((-math.pi / 2, math.pi / 2))
+    assert t.success.criteria.level_tolerance == pytest.approx(math.radians(5.0))
+    assert t.success.criteria.seat_tolerance == pytest.approx(0.003)

@@ -9,11 +9,12 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from simassembly.dataset import build_dataset, dataset_path  # noqa: E402
 from simassembly.errors import ConfigError  # noqa: E402
+from simassembly.eval.datasets import build_dataset, dataset_path  # noqa: E402
+from simassembly.learning.checkpoints import load_network  # noqa: E402
 from simassembly.learning.se3assembly import SE3AssemblyConfig  # noqa: E402
 from simassembly.learning.twostep import TwoStepConfig  # noqa: E402
-from simassembly.policies.learned import LearnedPosePolicy, load_network  # noqa: E402
+from simassembly.policies.learned import LearnedPosePolicy  # noqa: E402
 from simassembly.tasks import get_task  # noqa: E402
 from simassembly.train import TrainConfig, main, train  # noqa: E402
 
@@ -41,7 +42,8 @@ def test_every_architecture_trains_saves_and_loads_as_a_policy(data_dir, tmp_pat
 def test_step_budget_stops_at_the_step_count(data_dir, tmp_path):
     info = train(TrainConfig(tasks=("bread",), name="s", steps=4, minutes=60, batch=2, threads=1,
                              model=TwoStepConfig.tiny()), data_dir, tmp_path)
-    assert info["steps"] == 4 and info["train_minutes"] < 5
+    # the step count is the budget in force, not the 60 min cap: the card says so
+    assert info["steps"] == 4 and "4 steps (fixed)" in (tmp_path / "s.md").read_text()
 
 
 def test_fine_tuning_starts_from_the_weights_and_adds_up_the_budget(data_dir, tmp_path):

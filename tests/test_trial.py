@@ -14,6 +14,7 @@ from simassembly.run import main as run_main
 from simassembly.tasks import get_task, task_names
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", task_names())
 def test_oracle_assembles(name):
     r = run_trial(get_task(name), make_policy("oracle"), seed=1)
@@ -22,6 +23,7 @@ def test_oracle_assembles(name):
     assert r.t_err_mm < 10.0 and r.sim_time > 5.0
 
 
+@pytest.mark.slow
 def test_same_seed_same_outcome_and_final_poses():
     task = get_task("cup")
     a = run_trial(task, make_policy("noisy-oracle", pose_noise="5,3"), seed=2)
@@ -46,6 +48,7 @@ class ShiftedPlacePolicy(Policy):
         return PosePrediction(m_a=invert_pose(self.truth.T_world_a), m_b=invert_pose(Tb))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", task_names())
 def test_wrong_place_pose_fails_physically(name):
     r = run_trial(get_task(name), ShiftedPlacePolicy(), seed=1)
@@ -58,11 +61,13 @@ class FarAwayPolicy(ShiftedPlacePolicy):
         return PosePrediction(m_a=invert_pose(self.truth.T_world_a), m_b=invert_pose(Tb))
 
 
+@pytest.mark.slow
 def test_unreachable_pose_is_a_named_failure():
     r = run_trial(get_task("cup"), FarAwayPolicy(), seed=0)
     assert not r.success and r.failure == "unreachable"
 
 
+@pytest.mark.slow
 def test_noisy_oracle_error_has_the_stated_size_and_is_seeded_per_trial():
     task = get_task("plug")
     r = run_trial(task, make_policy("noisy-oracle", pose_noise="30,20"), seed=3)
@@ -92,6 +97,7 @@ def test_cli_unknown_task_and_policy_exit_2(capsys):
     assert run_main(["--task", "cup", "--split", "val", "--trials", "1"]) == 2
 
 
+@pytest.mark.slow
 def test_cli_table_and_json(tmp_path, capsys):
     out = tmp_path / "r.json"
     assert run_main(["--task", "bread", "--trials", "2", "--seed", "4", "--json", str(out)]) == 0

@@ -6,8 +6,8 @@ import sys
 import numpy as np
 import pytest
 
-from simassembly.dataset import build_dataset, dataset_path
 from simassembly.errors import CheckpointError
+from simassembly.eval.datasets import build_dataset, dataset_path
 from simassembly.eval.trial import run_trial
 from simassembly.learning.twostep import TwoStepConfig
 from simassembly.policies import make_policy
@@ -81,6 +81,7 @@ class Recorder(Policy):
         return self.inner.predict(*args, **kwargs)
 
 
+@pytest.mark.slow
 def test_trial_hands_the_learned_policy_clouds_only(tiny_checkpoint):
     rec = Recorder(TwoByTwoPolicy(checkpoint=tiny_checkpoint))
     r = run_trial(get_task("cup"), rec, seed=0)
@@ -95,6 +96,7 @@ def test_trial_hands_the_learned_policy_clouds_only(tiny_checkpoint):
 SHIPPED = [CHECKPOINT_DIR / f"{t}.pt" for t in ("cup", "flower", "bread", "plug") if (CHECKPOINT_DIR / f"{t}.pt").exists()]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not SHIPPED, reason="no shipped checkpoints")
 def test_shipped_checkpoints_end_to_end():
     """Every shipped per-task checkpoint runs a robot trial and beats chance on B's pose."""

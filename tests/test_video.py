@@ -30,6 +30,7 @@ def test_parse_video_size():
             parse_video_size(bad)
 
 
+@pytest.mark.slow
 def test_video_frame_count_and_physics_unchanged(tmp_path):
     task, fps = get_task("bread"), 5.0
     plain = run_trial(task, make_policy("oracle"), seed=0)
@@ -59,6 +60,7 @@ def test_video_of_a_trial_without_ticks_is_a_still(tmp_path):
     assert len(frames) == 4 and frames[0].shape == (48, 64, 3)
 
 
+@pytest.mark.slow
 def test_cli_video_files_and_render_timing(tmp_path, capsys):
     out, vids = tmp_path / "r.json", tmp_path / "vids"
     assert run_main(["--task", "bread", "--trials", "1", "--seed", "1", "--json", str(out), "--video", str(vids),

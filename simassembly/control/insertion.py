@@ -1,9 +1,10 @@
 """Compliant, guarded insertion with a spiral search: the peg-in-hole routine a real arm runs.
 
 Used for tasks whose ``[insertion] search_radius_mm`` is > 0 (the plug: 0.3-0.6 mm hole clearance,
-far tighter than any pose estimate from depth cameras). The executor calls :func:`guarded_insert`
-in place of the planned straight ``insert`` segment. Sensing is the robot's own: joint encoders and
-forward kinematics, no simulator state about A or B.
+far tighter than any pose estimate from depth cameras). The planner then ends its plan with one
+:class:`GuardedInsertion` step, which owns the insert, release and retreat phases. Sensing is the
+robot's own (:class:`~simassembly.control.arm.Arm`): joint encoders and forward kinematics, no
+simulator state about A or B.
 
 1. *Compliant*: the arm's joint servos are softened (kp times ``stiffness_scale``, kv times its
    square root), so a position command beyond a contact becomes a bounded push (impedance control
@@ -22,6 +23,8 @@ forward kinematics, no simulator state about A or B.
    Otherwise it backs off to the spiral and searches on, up to ``max_false_entries``.
 5. The gripper opens while the arm still presses A home by ``release_preload``; then the command is
    set to where the arm is (no force jump) and the stiffness restored.
+6. *Retreat*: back out along the TCP's approach axis by the planner's retreat distance, from where
+   the search left the arm (it no longer is where the plan's later waypoints assumed).
 
 Distances [m], speeds [m/s], times [s].
 """
@@ -29,16 +32,16 @@ Distances [m], speeds [m/s], times [s].
 from __future__ import annotations
 
 import math
+from collections.abc import Generator
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import ClassVar
 
 import numpy as np
 
 from ..geometry import axis_angle_to_matrix, perpendicular_basis
-
-if TYPE_CHECKING:  # the executor imports this module; keep the import one-way at run time
-    from .executor import Executor
-    from .planner import IKSolver, Segment
+from .arm import Arm
+from .ik import IKSolver
+from .trajectory import Phase, Segment, Unstable, min_jerk, segment_setpoint
 
 
 @dataclass(frozen=True)
@@ -55,234 +58,251 @@ class SearchConfig:
     stall_lag: float = 0.003
     press_time: float = 0.3
     release_preload: float = 0.0
+    release_settle_ticks: int = 10  # control ticks commanding the measured joints before the stiffness returns
     verify_fraction: float = 0.75  # an entry counts when the push then goes this fraction of contact-to-seat deeper
     jam_advance: float = 0.004  # [m] past the contact: the tips are in the holes; a stall beyond is a jam
     home_margin: float = 0.002  # [m] a stall this far beyond the estimated seat is home: no rocking
     rock_gain: float = 0.0005  # [m] a turn that goes this much deeper is kept as the best
     roll_steps_deg: tuple[float, ...] = (2.0, -2.0, 4.0, -4.0, 6.0, -6.0)
+    back_off_time: float = 0.2  # [s] held at the spiral after a false entry before searching on
     max_false_entries: int = 6  # each failed push shoves A back in the hand a little: give up before it slips away
 
 
 @dataclass
-class InsertionPlan:
-    """What the search needs from the planner: the line it replaces and an IK solver for the task."""
-
-    T_start: np.ndarray  # TCP at the pre-insert pose (world)
-    T_seat: np.ndarray  # TCP at the estimated seat (world)
-    axis: np.ndarray  # unit insertion direction (world)
-    radius: float
-    pitch: float
-    ik: IKSolver
-    release_swing: float = 0.0  # [m] the TCP follows the pads forward by this while they open
-    config: SearchConfig = SearchConfig()
-
-
-@dataclass
-class InsertionOutcome:
+class _Outcome:
     unstable: str | None  # a reason when physics blew up, else None
     note: str  # what the routine did, for the trial's detail
     q_end: np.ndarray  # arm joints [rad] the command rests at
 
 
-class _Compliance:
-    """Soften the arm servos inside a ``with`` block, restoring them on exit whatever happens."""
+@dataclass
+class GuardedInsertion:
+    """The plan's last step for a search insertion: phases INSERT, RELEASE, RETREAT.
 
-    def __init__(self, ex: Executor, scale: float) -> None:
-        self.m, self.ids, self.scale = ex.scene.model, ex.scene.robot_ids.arm_actuators, scale
+    ``insert``, ``release`` and ``retreat`` are the planned straight segments: the guarded move
+    follows ``insert``'s joint waypoints and timing, the release takes ``release``'s duration and
+    gripper commands, the retreat ``retreat``'s duration and gripper commands along a line re-solved
+    from wherever the search ended (a hold there when that line has no IK solution).
 
-    def __enter__(self) -> None:
-        self.gain = self.m.actuator_gainprm[self.ids, 0].copy()
-        self.bias = self.m.actuator_biasprm[self.ids].copy()
-        self.m.actuator_gainprm[self.ids, 0] = self.gain * self.scale
-        self.m.actuator_biasprm[self.ids, 1] = self.bias[:, 1] * self.scale
-        self.m.actuator_biasprm[self.ids, 2] = self.bias[:, 2] * math.sqrt(self.scale)
+    The gripper opens while the arm still presses A home (the 2F-85's pads swing back as they open
+    and would otherwise tilt a seated part out), so INSERT completes with A released and RELEASE
+    completes at the same instant.
+    """
 
-    def __exit__(self, *exc: object) -> None:
-        self.m.actuator_gainprm[self.ids, 0] = self.gain
-        self.m.actuator_biasprm[self.ids] = self.bias
+    insert: Segment
+    release: Segment
+    retreat: Segment
+    T_world_tcp_start: np.ndarray  # TCP at the pre-insert pose, 4x4 [m]
+    T_world_tcp_seat: np.ndarray  # TCP at the estimated seat, 4x4 [m]
+    axis: np.ndarray  # unit insertion direction (world)
+    radius: float  # [m] of the spiral search
+    pitch: float  # [m] between the spiral's turns
+    ik: IKSolver
+    retreat_distance: float  # [m] back along the TCP's approach axis after the release
+    release_swing: float = 0.0  # [m] the TCP follows the pads forward by this while they open
+    config: SearchConfig = SearchConfig()
 
+    phases: ClassVar[tuple[Phase, ...]] = (Phase.INSERT, Phase.RELEASE, Phase.RETREAT)
 
-def guarded_insert(ex: Executor, seg: Segment, plan: InsertionPlan, release: Segment) -> InsertionOutcome:
-    """Run the insertion in closed loop (see the module docstring); ``seg`` is the planned straight line,
-    ``release`` the planned gripper opening, done here while still pressing A home (the 2F-85's pads
-    swing back as they open and would otherwise tilt a seated part out)."""
-    from .executor import min_jerk, segment_setpoint
+    @property
+    def duration(self) -> float:
+        """Planned duration [s] of the three segments; the search takes what it needs on top."""
+        return self.insert.duration + self.release.duration + self.retreat.duration
 
-    cfg, axis, dt = plan.config, np.asarray(plan.axis, float), ex.cfg.control_dt
-    s = ex.scene
-    g = seg.gripper_end
-    arm = s.robot_ids.arm_qpos_adr
-    tcp = lambda: ex.tcp_pose()[:3, 3]  # noqa: E731 - measured (forward kinematics of the encoders)
-    a0, a_seat = float(axis @ plan.T_start[:3, 3]), float(axis @ plan.T_seat[:3, 3])
+    def run(self, arm: Arm, notes: list[str]) -> Generator[Phase, None, None]:
+        out = self._insert_and_release(arm)
+        notes.append(f"insertion: {out.note}")
+        if out.unstable:
+            raise Unstable(out.unstable, Phase.INSERT)
+        yield Phase.INSERT
+        yield Phase.RELEASE  # done while pressing, above
+        yield from self._retreat_from(arm, out.q_end).run(arm, notes)
 
-    def settle_here(note: str) -> InsertionOutcome:
-        # open the gripper while pressing A home by ``release_preload`` (compliant, so a bounded push)
-        T = ex.tcp_pose()
-        T[:3, 3] += cfg.release_preload * axis
-        q_press = plan.ik.solve(T, s.data.qpos[arm].copy())
-        if q_press is None:
-            q_press = s.data.qpos[arm].copy()
-        T[:3, 3] += plan.release_swing * T[:3, 2]
-        q_open = plan.ik.solve(T, q_press)
-        if q_open is None:
-            q_open = q_press
-        n_rel = max(1, int(math.ceil(release.duration / dt)))
-        for k in range(1, n_rel + 1):
-            x = float(min_jerk(k / n_rel))
-            bad = ex.step(q_press + x * (q_open - q_press), release.gripper_start + x * (release.gripper_end - release.gripper_start))
-            if bad:
-                return InsertionOutcome(bad, note, q_press)
-        # then command where the arm is, so restoring the stiffness adds no force
-        q = s.data.qpos[arm].copy()
-        for _ in range(10):
-            bad = ex.step(q, release.gripper_end)
-            if bad:
-                return InsertionOutcome(bad, note, q)
-        return InsertionOutcome(None, note, q)
+    def _retreat_from(self, arm: Arm, q_rest: np.ndarray) -> Segment:
+        """The planned retreat, re-solved from the TCP's measured pose with the arm commanded at ``q_rest`` [rad]."""
+        T_now = arm.tcp_pose()
+        T_back = T_now.copy()
+        T_back[:3, 3] -= self.retreat_distance * T_now[:3, 2]  # back out along the approach, as the planned retreat does
+        line = self.ik.solve_line(T_now, T_back, q_rest)
+        q = line if line is not None else np.array([q_rest, q_rest])
+        return Segment(Phase.RETREAT, q, self.retreat.duration, self.retreat.gripper_start, self.retreat.gripper_end)
 
-    def drive(T_goal: np.ndarray, q_from: np.ndarray, speed: float, stop) -> tuple[str | None, str | None, np.ndarray]:
-        """Move the TCP on a straight line to ``T_goal`` at ``speed``, IK every ``ik_every`` ticks;
-        ``stop(tick)`` returns a reason to end early. Returns (unstable, stop reason, last command)."""
-        p0 = tcp()
-        dist = float(np.linalg.norm(T_goal[:3, 3] - p0))
-        n = max(1, int(math.ceil(dist / (speed * dt * cfg.ik_every))))
-        q_a = q_from
-        for i in range(1, n + 1):
-            T = T_goal.copy()
-            T[:3, 3] = p0 + (i / n) * (T_goal[:3, 3] - p0)
-            q_b = plan.ik.solve(T, q_a)
-            if q_b is None:
-                return None, "ik", q_a
-            for j in range(1, cfg.ik_every + 1):
-                q = q_a + (j / cfg.ik_every) * (q_b - q_a)
-                bad = ex.step(q, g)
+    def _insert_and_release(self, arm: Arm) -> _Outcome:
+        """Steps 1-5 of the module docstring, in closed loop."""
+        cfg, axis, dt = self.config, np.asarray(self.axis, float), arm.control_dt
+        seg, release, ik = self.insert, self.release, self.ik
+        g = seg.gripper_end
+        tcp = lambda: arm.tcp_pose()[:3, 3]  # noqa: E731 - measured (forward kinematics of the encoders)
+        a0, a_seat = float(axis @ self.T_world_tcp_start[:3, 3]), float(axis @ self.T_world_tcp_seat[:3, 3])
+
+        def settle_here(note: str) -> _Outcome:
+            # open the gripper while pressing A home by ``release_preload`` (compliant, so a bounded push)
+            T = arm.tcp_pose()
+            T[:3, 3] += cfg.release_preload * axis
+            q_press = ik.solve(T, arm.joint_positions())
+            if q_press is None:
+                q_press = arm.joint_positions()
+            T[:3, 3] += self.release_swing * T[:3, 2]
+            q_open = ik.solve(T, q_press)
+            if q_open is None:
+                q_open = q_press
+            n_rel = max(1, int(math.ceil(release.duration / dt)))
+            for k in range(1, n_rel + 1):
+                x = float(min_jerk(k / n_rel))
+                bad = arm.step(q_press + x * (q_open - q_press), release.gripper_start + x * (release.gripper_end - release.gripper_start))
                 if bad:
-                    return bad, None, q
-                why = stop(float(axis @ (p0 + (i - 1 + j / cfg.ik_every) / n * (T_goal[:3, 3] - p0))))
-                if why:
-                    return None, why, q
-            q_a = q_b
-        return None, None, q_a
+                    return _Outcome(bad, note, q_press)
+            # then command where the arm is, so restoring the stiffness adds no force
+            q = arm.joint_positions()
+            for _ in range(cfg.release_settle_ticks):
+                bad = arm.step(q, release.gripper_end)
+                if bad:
+                    return _Outcome(bad, note, q)
+            return _Outcome(None, note, q)
 
-    with _Compliance(ex, cfg.stiffness_scale):
-        # --- 2. guarded straight move along the planned line
-        n = max(1, int(math.ceil(seg.duration / dt)))
-        contact = None
-        for k in range(1, n + 1):
-            q, qd, _ = segment_setpoint(seg, k * dt)
-            bad = ex.step(q, g, qd)
-            if bad:
-                return InsertionOutcome(bad, "unstable on the way in", q)
-            cmd_axial = a0 + float(min_jerk(min(k * dt / seg.duration, 1.0))) * (a_seat - a0)
-            if cmd_axial - float(axis @ tcp()) > cfg.contact_lag:
-                contact = tcp()
-                break
-        if contact is None:
-            return settle_here("straight in, no contact before the seat")
-        d_c = float(axis @ contact)
-        if a_seat - d_c < cfg.seat_tolerance:
-            return settle_here(f"seated on the straight line ({1000 * (a_seat - d_c):.1f} mm short of the estimate)")
+        def drive(T_goal: np.ndarray, q_from: np.ndarray, speed: float, stop) -> tuple[str | None, str | None, np.ndarray]:
+            """Move the TCP on a straight line to ``T_goal`` at ``speed``, IK every ``ik_every`` ticks;
+            ``stop(tick)`` returns a reason to end early. Returns (unstable, stop reason, last command)."""
+            p0 = tcp()
+            dist = float(np.linalg.norm(T_goal[:3, 3] - p0))
+            n = max(1, int(math.ceil(dist / (speed * dt * cfg.ik_every))))
+            q_a = q_from
+            for i in range(1, n + 1):
+                T = T_goal.copy()
+                T[:3, 3] = p0 + (i / n) * (T_goal[:3, 3] - p0)
+                q_b = ik.solve(T, q_a)
+                if q_b is None:
+                    return None, "ik", q_a
+                for j in range(1, cfg.ik_every + 1):
+                    q = q_a + (j / cfg.ik_every) * (q_b - q_a)
+                    bad = arm.step(q, g)
+                    if bad:
+                        return bad, None, q
+                    why = stop(float(axis @ (p0 + (i - 1 + j / cfg.ik_every) / n * (T_goal[:3, 3] - p0))))
+                    if why:
+                        return None, why, q
+                q_a = q_b
+            return None, None, q_a
 
-        # --- 3. press where it touched (the tips may be in the chamfer already), then spiral in the
-        # plane normal to the axis, pressing lightly; 4. on an entry, push home and verify the depth
-        u, v = perpendicular_basis(axis, helper=np.array([0.0, 0.0, 1.0]), fallback=np.array([1.0, 0.0, 0.0]))
-        R = plan.T_seat[:3, :3]
-        centre = contact + cfg.preload * axis
-        depth_needed = cfg.verify_fraction * (a_seat - d_c)  # A's travel from touching to seated, roughly
-        stall = lambda cmd_axial: "stall" if cmd_axial - float(axis @ tcp()) > cfg.stall_lag else None  # noqa: E731
-        theta, r, t_search, false_entries = 0.0, 0.0, 0.0, 0
-        q_a = s.data.qpos[arm].copy()
-        step_len = cfg.speed * dt * cfg.ik_every
-
-        def pose_at(radius: float, angle: float) -> np.ndarray:
-            T = np.eye(4)
-            T[:3, :3] = R
-            T[:3, 3] = centre + radius * (math.cos(angle) * u + math.sin(angle) * v)
-            return T
-
-        def roll_and_push(angle: float, R0: np.ndarray) -> tuple[str | None, str | None]:
-            """Turn the TCP by ``angle`` about the insertion axis (over ``press_time``), then push home."""
-            T = np.eye(4)
-            T[:3, :3] = axis_angle_to_matrix(axis, angle) @ R0
-            T[:3, 3] = tcp()
-            q0 = s.data.qpos[arm].copy()
-            q1 = plan.ik.solve(T, q0)
-            if q1 is None:
-                return None, "ik"
-            n = max(1, int(round(cfg.press_time / dt)))
+        with arm.compliant(cfg.stiffness_scale):
+            # --- 2. guarded straight move along the planned line
+            n = max(1, int(math.ceil(seg.duration / dt)))
+            contact = None
             for k in range(1, n + 1):
-                bad = ex.step(q0 + (k / n) * (q1 - q0), g)
+                q, qd, _ = segment_setpoint(seg, k * dt)
+                bad = arm.step(q, g, qd)
                 if bad:
-                    return bad, None
-            T[:3, 3] = tcp() + (a_seat + cfg.overshoot - float(axis @ tcp())) * axis
-            bad, why, _ = drive(T, q1, cfg.push_speed, stall)
-            return bad, why
-
-        press_ticks = int(round(cfg.press_time / (dt * cfg.ik_every)))
-        k = 0
-        while r <= plan.radius:
-            if k >= press_ticks:  # after the press, move along the spiral
-                theta += step_len / max(r, 0.5 * plan.pitch)
-                r = plan.pitch * theta / (2 * math.pi)
-            k += 1
-            q_b = plan.ik.solve(pose_at(r, theta), q_a)
-            if q_b is None:
-                break
-            entered = False
-            for j in range(1, cfg.ik_every + 1):
-                bad = ex.step(q_a + (j / cfg.ik_every) * (q_b - q_a), g)
-                t_search += dt
-                if bad:
-                    return InsertionOutcome(bad, "unstable during the search", q_b)
-                if float(axis @ tcp()) > d_c + cfg.entry_advance:
-                    entered = True
+                    return _Outcome(bad, "unstable on the way in", q)
+                cmd_axial = a0 + float(min_jerk(min(k * dt / seg.duration, 1.0))) * (a_seat - a0)
+                if cmd_axial - float(axis @ tcp()) > cfg.contact_lag:
+                    contact = tcp()
                     break
-            q_a = q_b
-            if not entered:
-                continue
-            # push home along the axis, stopping when the TCP stalls
-            here = tcp()
-            T_goal = pose_at(0.0, 0.0)
-            T_goal[:3, 3] = here + (a_seat + cfg.overshoot - float(axis @ here)) * axis
-            bad, why, _ = drive(T_goal, s.data.qpos[arm].copy(), cfg.push_speed, stall)
-            R = plan.T_seat[:3, :3]
-            if bad:
-                return InsertionOutcome(bad, "unstable while pushing", s.data.qpos[arm].copy())
-            advance = float(axis @ tcp()) - d_c
-            rolled = ""
-            if cfg.jam_advance <= advance < (a_seat - d_c) + cfg.home_margin:
-                # in the holes, stalled short of where the estimate puts the seat (which may itself be off):
-                # rock about the axis while pushing, keeping whatever turn goes deepest
-                best, best_deg = advance, 0.0
-                for deg in cfg.roll_steps_deg:
-                    bad, why = roll_and_push(math.radians(deg), R)
+            if contact is None:
+                return settle_here("straight in, no contact before the seat")
+            d_c = float(axis @ contact)
+            if a_seat - d_c < cfg.seat_tolerance:
+                return settle_here(f"seated on the straight line ({1000 * (a_seat - d_c):.1f} mm short of the estimate)")
+
+            # --- 3. press where it touched (the tips may be in the chamfer already), then spiral in the
+            # plane normal to the axis, pressing lightly; 4. on an entry, push home and verify the depth
+            u, v = perpendicular_basis(axis, helper=np.array([0.0, 0.0, 1.0]), fallback=np.array([1.0, 0.0, 0.0]))
+            R = self.T_world_tcp_seat[:3, :3]
+            centre = contact + cfg.preload * axis
+            depth_needed = cfg.verify_fraction * (a_seat - d_c)  # A's travel from touching to seated, roughly
+            stall = lambda cmd_axial: "stall" if cmd_axial - float(axis @ tcp()) > cfg.stall_lag else None  # noqa: E731
+            theta, r, t_search, false_entries = 0.0, 0.0, 0.0, 0
+            q_a = arm.joint_positions()
+            step_len = cfg.speed * dt * cfg.ik_every
+
+            def pose_at(radius: float, angle: float) -> np.ndarray:
+                T = np.eye(4)
+                T[:3, :3] = R
+                T[:3, 3] = centre + radius * (math.cos(angle) * u + math.sin(angle) * v)
+                return T
+
+            def roll_and_push(angle: float, R0: np.ndarray) -> tuple[str | None, str | None]:
+                """Turn the TCP by ``angle`` about the insertion axis (over ``press_time``), then push home."""
+                T = np.eye(4)
+                T[:3, :3] = axis_angle_to_matrix(axis, angle) @ R0
+                T[:3, 3] = tcp()
+                q0 = arm.joint_positions()
+                q1 = ik.solve(T, q0)
+                if q1 is None:
+                    return None, "ik"
+                n = max(1, int(round(cfg.press_time / dt)))
+                for k in range(1, n + 1):
+                    bad = arm.step(q0 + (k / n) * (q1 - q0), g)
                     if bad:
-                        return InsertionOutcome(bad, "unstable while rocking", s.data.qpos[arm].copy())
-                    advance = float(axis @ tcp()) - d_c
-                    if advance > best + cfg.rock_gain:
-                        best, best_deg = advance, deg
-                if best_deg != cfg.roll_steps_deg[-1]:  # end at the turn that went deepest
-                    bad, why = roll_and_push(math.radians(best_deg), R)
+                        return bad, None
+                T[:3, 3] = tcp() + (a_seat + cfg.overshoot - float(axis @ tcp())) * axis
+                bad, why, _ = drive(T, q1, cfg.push_speed, stall)
+                return bad, why
+
+            press_ticks = int(round(cfg.press_time / (dt * cfg.ik_every)))
+            k = 0
+            while r <= self.radius:
+                if k >= press_ticks:  # after the press, move along the spiral
+                    theta += step_len / max(r, 0.5 * self.pitch)
+                    r = self.pitch * theta / (2 * math.pi)
+                k += 1
+                q_b = ik.solve(pose_at(r, theta), q_a)
+                if q_b is None:
+                    break
+                entered = False
+                for j in range(1, cfg.ik_every + 1):
+                    bad = arm.step(q_a + (j / cfg.ik_every) * (q_b - q_a), g)
+                    t_search += dt
                     if bad:
-                        return InsertionOutcome(bad, "unstable while rocking", s.data.qpos[arm].copy())
-                advance = float(axis @ tcp()) - d_c
-                rolled = f", rocked (deepest at {best_deg:+.0f} deg about the axis)"
-            if advance >= depth_needed:
-                home = "stalled (home)" if why == "stall" else "no IK to push further" if why == "ik" else "reached the push target"
-                return settle_here(f"in after {t_search:.1f} s of search at {1000 * r:.1f} mm from the contact point "
-                                   f"({false_entries} false entries); push {home}{rolled}, {1000 * advance:.1f} mm past the contact")
-            # a false entry (A tilted in the hand, a tip caught in a chamfer): back off, go on searching
-            false_entries += 1
-            if false_entries > cfg.max_false_entries:
-                break
-            back = pose_at(r, theta)
-            q_back = plan.ik.solve(back, s.data.qpos[arm].copy())
-            if q_back is None:
-                break
-            for _ in range(int(round(0.2 / dt))):
-                bad = ex.step(q_back, g)
+                        return _Outcome(bad, "unstable during the search", q_b)
+                    if float(axis @ tcp()) > d_c + cfg.entry_advance:
+                        entered = True
+                        break
+                q_a = q_b
+                if not entered:
+                    continue
+                # push home along the axis, stopping when the TCP stalls
+                here = tcp()
+                T_goal = pose_at(0.0, 0.0)
+                T_goal[:3, 3] = here + (a_seat + cfg.overshoot - float(axis @ here)) * axis
+                bad, why, _ = drive(T_goal, arm.joint_positions(), cfg.push_speed, stall)
+                R = self.T_world_tcp_seat[:3, :3]
                 if bad:
-                    return InsertionOutcome(bad, "unstable backing off", q_back)
-            q_a = q_back
-        return settle_here(f"search found no opening within {1000 * r:.1f} mm ({t_search:.1f} s, {false_entries} false entries)"
-                           + (": gave up, A would slip in the hand" if false_entries > cfg.max_false_entries else ""))
+                    return _Outcome(bad, "unstable while pushing", arm.joint_positions())
+                advance = float(axis @ tcp()) - d_c
+                rolled = ""
+                if cfg.jam_advance <= advance < (a_seat - d_c) + cfg.home_margin:
+                    # in the holes, stalled short of where the estimate puts the seat (which may itself be off):
+                    # rock about the axis while pushing, keeping whatever turn goes deepest
+                    best, best_deg = advance, 0.0
+                    for deg in cfg.roll_steps_deg:
+                        bad, why = roll_and_push(math.radians(deg), R)
+                        if bad:
+                            return _Outcome(bad, "unstable while rocking", arm.joint_positions())
+                        advance = float(axis @ tcp()) - d_c
+                        if advance > best + cfg.rock_gain:
+                            best, best_deg = advance, deg
+                    if best_deg != cfg.roll_steps_deg[-1]:  # end at the turn that went deepest
+                        bad, why = roll_and_push(math.radians(best_deg), R)
+                        if bad:
+                            return _Outcome(bad, "unstable while rocking", arm.joint_positions())
+                    advance = float(axis @ tcp()) - d_c
+                    rolled = f", rocked (deepest at {best_deg:+.0f} deg about the axis)"
+                if advance >= depth_needed:
+                    home = "stalled (home)" if why == "stall" else "no IK to push further" if why == "ik" else "reached the push target"
+                    return settle_here(f"in after {t_search:.1f} s of search at {1000 * r:.1f} mm from the contact point "
+                                       f"({false_entries} false entries); push {home}{rolled}, {1000 * advance:.1f} mm past the contact")
+                # a false entry (A tilted in the hand, a tip caught in a chamfer): back off, go on searching
+                false_entries += 1
+                if false_entries > cfg.max_false_entries:
+                    break
+                back = pose_at(r, theta)
+                q_back = ik.solve(back, arm.joint_positions())
+                if q_back is None:
+                    break
+                for _ in range(int(round(cfg.back_off_time / dt))):
+                    bad = arm.step(q_back, g)
+                    if bad:
+                        return _Outcome(bad, "unstable backing off", q_back)
+                q_a = q_back
+            return settle_here(f"search found no opening within {1000 * r:.1f} mm ({t_search:.1f} s, {false_entries} false entries)"
+                               + (": gave up, A would slip in the hand" if false_entries > cfg.max_false_entries else ""))

@@ -1,187 +1,89 @@
-"""Grasp choice and the grasp-and-place trajectory, solved with mink IK.
+"""Grasp choice and the grasp-and-place trajectory, solved with mink IK (:mod:`.ik`).
 
-From the policy's poses (DESIGN.md §3): a grasp frame ``g`` given in A's
+From the policy's poses (``docs/design.md``): a grasp frame ``g`` given in A's
 canonical frame is at ``T_world_a_est @ g`` now and must end at
 ``T_world_b_est @ g``. Candidates are A's grasps, their symmetric equivalents
 (A's symmetry group) and the parallel jaw's 180-degree turn; a candidate is
 kept when every waypoint solves (top-down approach at the pick, within joint
-limits, gripper clear of table and wall) and the cheapest in joint motion wins.
+limits, gripper clear of table and wall). Candidates are tried in order of
+preference (a small wrist turn between pick and place, a vertical pick, a place
+approached from the robot's side) and the first that solves wins.
 
 Waypoints: pre-grasp -> grasp -> close -> lift -> transit -> pre-insert (offset
 against B's insertion axis) -> slow insert -> release -> retreat. Straight-line
-segments (approach, lift, insert, retreat) are solved every ``cartesian_step``
+segments (approach, lift, insert, retreat) are solved every ``IKConfig.cartesian_step``
 and seeded from the previous solution, so the wrist never flips mid-segment.
+
+The plan is a list of steps, one :class:`~.trajectory.Segment` per phase; for tasks with a search
+insertion the last three (insert, release, retreat) are one :class:`~.insertion.GuardedInsertion`,
+which follows them in closed loop.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import lru_cache
 
-import mink
-import mujoco
 import numpy as np
 
 from ..errors import PlanningError
 from ..families.base import ObjectPair
 from ..geometry import axis_angle_to_matrix, make_pose, rot_z, rotation_angle
+from ..hardware import GRIPPER_MAX_OPENING
 from ..sim import robot
 from ..tasks import TaskSpec
-from .insertion import InsertionPlan
+from .ik import IKConfig, IKSolver
+from .insertion import GuardedInsertion, SearchConfig
+from .trajectory import MIN_JERK_PEAK_TO_MEAN, Phase, Segment, Step
+
+__all__ = ["IKSolver", "Plan", "PlannerConfig", "grasp_candidates", "plan_assembly"]
 
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    """Distances [m], speeds [m/s] or fractions, tolerances [m]/[rad]."""
+    """Waypoint offsets, speed caps and candidate preferences of :func:`plan_assembly`."""
 
-    pre_grasp_distance: float = 0.08
-    lift_height: float = 0.15
-    pre_insert_distance: float = 0.07
-    retreat_distance: float = 0.10
-    approach_speed: float = 0.10
-    insert_speed: float = 0.03
-    transit_speed_fraction: float = 0.5  # of the UR5e's max joint speed
-    transit_speed: float = 0.25  # [m/s] TCP while carrying
-    turn_speed: float = 1.0  # [rad/s] TCP while carrying
+    pre_grasp_distance: float = 0.08  # [m] above the grasp along its approach axis
+    lift_height: float = 0.15  # [m] least rise of the lift (more if A must clear B)
+    pre_insert_distance: float = 0.07  # [m] back from the seat along B's insertion axis
+    retreat_distance: float = 0.10  # [m] back along the approach axis after the release
+    approach_speed: float = 0.10  # [m/s] peak TCP speed on approach, lift, descent and retreat
+    insert_speed: float = 0.03  # [m/s] peak TCP speed inserting
+    transit_speed_fraction: float = 0.5  # peak joint speed, as a fraction of the UR5e's max
+    transit_speed: float = 0.25  # [m/s] peak TCP speed while carrying
+    turn_speed: float = 1.0  # [rad/s] peak TCP turn rate while carrying
     carry_clearance: float = 0.03  # [m] A above B's top while carrying
-    cartesian_step: float = 0.01
-    grasp_open_margin: float = 0.025  # pads open to grasp width + this before closing
-    release_margin: float = 0.012  # pads open to grasp width + this to release
+    grasp_open_margin: float = 0.025  # [m] pads open to grasp width + this before closing
+    release_margin: float = 0.012  # [m] pads open to grasp width + this to release
     close_time: float = 0.8  # [s]
     release_time: float = 0.6  # [s]
     min_down_cos: float = 0.5  # pick approach within 60 deg of straight down
     symmetry_samples: int = 16  # samples about a continuous symmetry axis
     max_candidates: int = 16  # grasp candidates tried, best first
-    ik_pos_tol: float = 5e-4
-    ik_rot_tol: float = 5e-3
-    ik_max_iters: int = 400
-    collision_margin: float = 0.002  # gripper to table/wall [m]
-
-
-@dataclass
-class Segment:
-    """Joint waypoints (K,6) traversed in ``duration`` [s] with min-jerk timing; gripper ctrl held or ramped."""
-
-    name: str
-    q: np.ndarray
-    duration: float
-    gripper_start: float
-    gripper_end: float
+    vertical_pick_weight: float = 2.0  # candidate cost per unit of the pick approach's cosine to straight down
+    outward_place_weight: float = 1.0  # candidate cost per unit of the place approach's cosine to "away from the base"
+    min_joint_duration: float = 0.5  # [s] shortest joint-space segment
+    min_line_duration: float = 0.4  # [s] shortest Cartesian segment
+    ik: IKConfig = IKConfig()  # every IK gain, tolerance and limit
+    search: SearchConfig = SearchConfig()  # the guarded insertion, for tasks with a search radius
 
 
 @dataclass
 class Plan:
-    segments: list[Segment]
-    T_a_tcp: np.ndarray  # the chosen grasp in A's canonical frame
-    T_world_tcp_grasp: np.ndarray
-    T_world_tcp_place: np.ndarray
-    grasp_width: float
+    """The pick-and-insert for one pair of pose estimates: its steps and the grasp they use."""
+
+    steps: list[Step]  # run in order by the executor
+    T_a_tcp: np.ndarray  # the chosen grasp in A's canonical frame, 4x4 [m]
+    T_world_tcp_grasp: np.ndarray  # the TCP at the grasp (from A's estimated pose), 4x4 [m]
+    T_world_tcp_place: np.ndarray  # the TCP with A seated (from B's estimated pose), 4x4 [m]
+    grasp_width: float  # [m] A's width between the pads
     candidates_tried: int
     timings: dict[str, float] = field(default_factory=dict)
-    # set for tasks with a search insertion: the executor runs it in place of the "insert" segment
-    insertion: InsertionPlan | None = None
 
     @property
     def duration(self) -> float:
-        return float(sum(s.duration for s in self.segments))
-
-
-# ----------------------------------------------------------------------------- IK model
-@lru_cache(maxsize=4)
-def _ik_model(mount: str, wall_x: float) -> mujoco.MjModel:
-    """Robot + table (+ wall) only: the objects are not obstacles for IK."""
-    from ..sim.scene import add_arena
-
-    spec = robot.robot_spec()
-    add_arena(spec, mount, wall_x)
-    return spec.compile()
-
-
-class IKSolver:
-    """mink differential IK on the TCP site with joint limits and gripper-vs-table/wall avoidance."""
-
-    def __init__(self, task: TaskSpec, config: PlannerConfig):
-        self.cfg = config
-        self.model = _ik_model(task.mount, float(task.initial_pose.wall_x))
-        self.ids = robot.RobotIds.from_model(self.model)
-        self.configuration = mink.Configuration(self.model)
-        self.frame_task = mink.FrameTask(frame_name=robot.TCP_SITE, frame_type="site", position_cost=1.0,
-                                         orientation_cost=0.5, lm_damping=1e-3)
-        cost = np.full(self.model.nv, 10.0)  # gripper joints stay put
-        cost[self.ids.arm_dof_adr] = 1e-3
-        self.posture_task = mink.PostureTask(model=self.model, cost=cost)
-        obstacles = [n for n in ("table", "wall") if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, n) >= 0]
-        colliders = [g for g in robot.gripper_geom_names(self.model)
-                     if self.model.geom_contype[self.model.geom(g).id] or self.model.geom_conaffinity[self.model.geom(g).id]]
-        self.pairs = [(self.model.geom(c).id, self.model.geom(o).id) for c in colliders for o in obstacles]
-        self.limits = [
-            mink.ConfigurationLimit(model=self.model),
-            mink.CollisionAvoidanceLimit(model=self.model, geom_pairs=[(colliders, obstacles)],
-                                         minimum_distance_from_collisions=config.collision_margin,
-                                         collision_detection_distance=0.25),
-        ]
-        self.arm_joint_ids = np.array([self.model.joint(n).id for n in robot.ARM_JOINTS])
-        self.q_template = self.model.qpos0.copy()
-        self.n_solves = 0
-        self.n_iters = 0
-
-    def full_q(self, q_arm: np.ndarray) -> np.ndarray:
-        q = self.q_template.copy()
-        q[self.ids.arm_qpos_adr] = q_arm
-        return q
-
-    def solve(self, T_world_tcp: np.ndarray, q_seed: np.ndarray) -> np.ndarray | None:
-        """Arm joints [rad] putting the TCP at ``T_world_tcp``, or None when it does not converge."""
-        self.n_solves += 1
-        q = self.full_q(q_seed)
-        self.configuration.update(q)
-        self.posture_task.set_target(q)
-        self.frame_task.set_target(mink.SE3.from_matrix(T_world_tcp))
-        dt = 0.05
-        for _ in range(self.cfg.ik_max_iters):
-            self.n_iters += 1
-            err = self.frame_task.compute_error(self.configuration)
-            if np.linalg.norm(err[:3]) < self.cfg.ik_pos_tol and np.linalg.norm(err[3:]) < self.cfg.ik_rot_tol:
-                q_arm = self.configuration.q[self.ids.arm_qpos_adr].copy()
-                lo = self.model.jnt_range[self.arm_joint_ids, 0]
-                hi = self.model.jnt_range[self.arm_joint_ids, 1]
-                if np.any(q_arm < lo - 1e-6) or np.any(q_arm > hi + 1e-6):
-                    return None
-                # the velocity limit is linearised: confirm the gripper really clears table and wall
-                return q_arm if self.clearance() >= 0.5 * self.cfg.collision_margin else None
-            vel = mink.solve_ik(configuration=self.configuration, tasks=[self.frame_task, self.posture_task], dt=dt,
-                                solver="daqp", damping=1e-3, limits=self.limits)
-            self.configuration.integrate_inplace(vel, dt)
-        return None
-
-    def clearance(self) -> float:
-        """Smallest gripper-to-table/wall distance [m] at the current IK configuration."""
-        d = self.configuration.data
-        return min((mujoco.mj_geomDistance(self.model, d, g1, g2, 0.1, None) for g1, g2 in self.pairs), default=1.0)
-
-    def joint_path(self, q_start: np.ndarray, q_end: np.ndarray, min_tcp_z: float, n: int = 24) -> np.ndarray | None:
-        """Straight joint-space path, or None if the TCP dips below ``min_tcp_z`` [m] or the gripper meets table/wall."""
-        site = self.model.site(robot.TCP_SITE).id
-        qs = np.linspace(q_start, q_end, n)
-        for q in qs[1:-1]:
-            self.configuration.update(self.full_q(q))
-            if self.configuration.data.site_xpos[site][2] < min_tcp_z or self.clearance() < 0.0:
-                return None
-        return qs
-
-    def solve_line(self, T_start: np.ndarray, T_end: np.ndarray, q_start: np.ndarray) -> np.ndarray | None:
-        """Joint waypoints along the straight TCP line (positions linear, rotations slerp)."""
-        dist = float(np.linalg.norm(T_end[:3, 3] - T_start[:3, 3]))
-        n = max(2, int(math.ceil(dist / self.cfg.cartesian_step)) + 1)
-        a, b = mink.SE3.from_matrix(T_start), mink.SE3.from_matrix(T_end)
-        qs = [q_start]
-        for s in np.linspace(0.0, 1.0, n)[1:]:
-            q = self.solve(a.interpolate(b, float(s)).as_matrix(), qs[-1])
-            if q is None or np.max(np.abs(q - qs[-1])) > 0.5:  # a jump means a branch switch
-                return None
-            qs.append(q)
-        return np.array(qs)
+        """Planned duration [s] (a search insertion takes what it needs on top)."""
+        return float(sum(s.duration for s in self.steps))
 
 
 # ----------------------------------------------------------------------------- planning
@@ -221,21 +123,23 @@ def _most_downward(pair: ObjectPair, T_world_a: np.ndarray) -> list[tuple[np.nda
 
 
 def _offset(T: np.ndarray, delta_world: np.ndarray) -> np.ndarray:
+    """``T`` (4x4) moved by ``delta_world`` [m], its rotation kept."""
     out = T.copy()
     out[:3, 3] = T[:3, 3] + delta_world
     return out
 
 
 def _joint_duration(q: np.ndarray, cfg: PlannerConfig) -> float:
-    """Duration [s] of a joint path under the speed cap; min-jerk peaks at 1.875x the mean speed."""
+    """Duration [s] of a joint path ``q`` (K,6) [rad] under the joint speed cap (min-jerk: the peak speed counts)."""
     travel = np.abs(np.diff(q, axis=0)).sum(axis=0)
     frac = np.max(travel / (cfg.transit_speed_fraction * robot.MAX_JOINT_SPEED))
-    return max(0.5, 1.875 * float(frac))
+    return max(cfg.min_joint_duration, MIN_JERK_PEAK_TO_MEAN * float(frac))
 
 
 def _line_duration(q: np.ndarray, dist: float, speed: float, cfg: PlannerConfig) -> float:
-    """Duration [s] of a Cartesian segment: its TCP speed cap, or the joint speed cap if slower."""
-    return max(0.4, 1.875 * dist / speed, _joint_duration(q, cfg))
+    """Duration [s] of a Cartesian segment of ``dist`` [m]: its TCP speed cap ``speed`` [m/s], or the joint
+    speed cap if slower."""
+    return max(cfg.min_line_duration, MIN_JERK_PEAK_TO_MEAN * dist / speed, _joint_duration(q, cfg))
 
 
 def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T_world_b_est: np.ndarray,
@@ -248,7 +152,7 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
     line at that height, comes down above B, and inserts along B's axis.
     """
     cfg = config or PlannerConfig()
-    ik = IKSolver(task, cfg)
+    ik = IKSolver(task, cfg.ik)
     down = np.array([0.0, 0.0, -1.0])
     ins_world = T_world_b_est[:3, :3] @ np.asarray(pair.insertion_axis, float)
     verts_a = np.asarray(pair.a.mesh.vertices)
@@ -270,7 +174,7 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
             turn = float(np.arccos(np.clip(T_grasp[:3, 0] @ T_place[:3, 0], -1, 1)))
             radial = np.array([T_place[0, 3], T_place[1, 3], 0.0])
             outward = float(T_place[:3, 2] @ radial / max(np.linalg.norm(radial), 1e-9))
-            cost = turn - 2.0 * pick_down - 1.0 * outward
+            cost = turn - cfg.vertical_pick_weight * pick_down - cfg.outward_place_weight * outward
             cands.append((cost, T_a_tcp, width, T_grasp, T_place))
     if not cands:
         raise PlanningError("unreachable", "no grasp approaches A from above at its estimated pose")
@@ -286,9 +190,10 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
         T_lift = _offset(T_grasp, np.array([0.0, 0.0, z_carry - T_grasp[2, 3]]))
         T_carry = T_pre_ins.copy()
         T_carry[2, 3] = z_carry
-        # the pads slide back along the part as the fingers open (2F-85 arc): the TCP follows them forward
-        # during the release so they do not drag a seated part out of its place
-        swing = robot.pad_depth_for_opening(width) - robot.pad_depth_for_opening(min(width + cfg.release_margin, 0.085))
+        # the pads slide back along the part as the fingers open (2F-85 arc): release only a little wider
+        # than A, and the TCP follows the pads forward by the swing so they do not drag a seated part out
+        release_width = min(width + cfg.release_margin, GRIPPER_MAX_OPENING)  # [m]
+        swing = robot.pad_depth_for_opening(width) - robot.pad_depth_for_opening(release_width)
         T_released = _offset(T_place, swing * T_place[:3, 2])
         T_retreat = _offset(T_released, -cfg.retreat_distance * T_place[:3, 2])
         q_pre = ik.solve(T_pre, q_start)
@@ -311,30 +216,35 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
         if len(lines) < len(waypoints) - 1:
             continue
         approach, lift, transit, descend, insert, release, retreat = lines
-        g_open = robot.ctrl_for_opening(min(width + cfg.grasp_open_margin, 0.085))
-        # release only a little wider than A: the 2F-85's pads swing back along the approach axis as they
-        # open, and a wide opening drags a seated part out with them
-        g_closed, g_release = robot.GRIPPER_CLOSED, robot.ctrl_for_opening(min(width + cfg.release_margin, 0.085))
+        g_open = robot.ctrl_for_opening(min(width + cfg.grasp_open_margin, GRIPPER_MAX_OPENING))
+        g_closed, g_release = robot.GRIPPER_CLOSED, robot.ctrl_for_opening(release_width)
         hold = lambda q: np.array([q, q])  # noqa: E731 - a two-point segment that stays put
         dist = lambda A, B: float(np.linalg.norm(A[:3, 3] - B[:3, 3]))  # noqa: E731
         to_pre = np.array([q_start, q_pre])
         turn = rotation_angle(T_lift[:3, :3].T @ T_carry[:3, :3])
-        segs = [
-            Segment("to_pre_grasp", to_pre, _joint_duration(to_pre, cfg), robot.GRIPPER_OPEN, g_open),
-            Segment("approach", approach, _line_duration(approach, cfg.pre_grasp_distance, cfg.approach_speed, cfg), g_open, g_open),
-            Segment("close", hold(approach[-1]), cfg.close_time, g_closed, g_closed),
-            Segment("lift", lift, _line_duration(lift, dist(T_grasp, T_lift), cfg.approach_speed, cfg), g_closed, g_closed),
-            Segment("transit", transit, max(_line_duration(transit, dist(T_lift, T_carry), cfg.transit_speed, cfg),
-                                            1.875 * turn / cfg.turn_speed), g_closed, g_closed),
-            Segment("descend", descend, _line_duration(descend, dist(T_carry, T_pre_ins), cfg.approach_speed, cfg), g_closed, g_closed),
-            Segment("insert", insert, _line_duration(insert, cfg.pre_insert_distance, cfg.insert_speed, cfg), g_closed, g_closed),
-            Segment("release", release, cfg.release_time, g_closed, g_release),
-            Segment("retreat", retreat, _line_duration(retreat, cfg.retreat_distance, cfg.approach_speed, cfg), g_release, g_release),
+        steps: list[Step] = [
+            Segment(Phase.TO_PRE_GRASP, to_pre, _joint_duration(to_pre, cfg), robot.GRIPPER_OPEN, g_open),
+            Segment(Phase.APPROACH, approach, _line_duration(approach, cfg.pre_grasp_distance, cfg.approach_speed, cfg), g_open, g_open),
+            Segment(Phase.CLOSE, hold(approach[-1]), cfg.close_time, g_closed, g_closed),
+            Segment(Phase.LIFT, lift, _line_duration(lift, dist(T_grasp, T_lift), cfg.approach_speed, cfg), g_closed, g_closed),
+            Segment(Phase.TRANSIT, transit, max(_line_duration(transit, dist(T_lift, T_carry), cfg.transit_speed, cfg),
+                                                MIN_JERK_PEAK_TO_MEAN * turn / cfg.turn_speed), g_closed, g_closed),
+            Segment(Phase.DESCEND, descend, _line_duration(descend, dist(T_carry, T_pre_ins), cfg.approach_speed, cfg),
+                    g_closed, g_closed),
         ]
-        insertion = None
+        seg_insert = Segment(Phase.INSERT, insert, _line_duration(insert, cfg.pre_insert_distance, cfg.insert_speed, cfg),
+                             g_closed, g_closed)
+        seg_release = Segment(Phase.RELEASE, release, cfg.release_time, g_closed, g_release)
+        seg_retreat = Segment(Phase.RETREAT, retreat, _line_duration(retreat, cfg.retreat_distance, cfg.approach_speed, cfg),
+                              g_release, g_release)
         if task.insertion.search_radius > 0:
-            insertion = InsertionPlan(T_start=T_pre_ins, T_seat=T_place, axis=ins_world, radius=task.insertion.search_radius,
-                                      pitch=task.insertion.search_pitch, ik=ik, release_swing=swing)
-        return Plan(segments=segs, T_a_tcp=T_a_tcp, T_world_tcp_grasp=T_grasp, T_world_tcp_place=T_place,
-                    grasp_width=width, candidates_tried=tried, insertion=insertion)
+            # the hole's clearance is far below the pose error: feel for it instead of trusting the line
+            steps.append(GuardedInsertion(insert=seg_insert, release=seg_release, retreat=seg_retreat,
+                                          T_world_tcp_start=T_pre_ins, T_world_tcp_seat=T_place, axis=ins_world,
+                                          radius=task.insertion.search_radius, pitch=task.insertion.search_pitch, ik=ik,
+                                          retreat_distance=cfg.retreat_distance, release_swing=swing, config=cfg.search))
+        else:
+            steps += [seg_insert, seg_release, seg_retreat]
+        return Plan(steps=steps, T_a_tcp=T_a_tcp, T_world_tcp_grasp=T_grasp, T_world_tcp_place=T_place,
+                    grasp_width=width, candidates_tried=tried)
     raise PlanningError("unreachable", f"none of {tried} grasp candidates has a feasible IK path")

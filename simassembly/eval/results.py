@@ -6,7 +6,6 @@ rewritten atomically after every trial.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import tempfile
@@ -50,11 +49,8 @@ def write_json_atomic(path: Path, payload: dict) -> None:
 
 
 def task_file_digest(task: TaskSpec) -> str | None:
-    """sha256 of the task file, so --resume notices a task that changed under it."""
-    try:
-        return hashlib.sha256(Path(task.path).read_bytes()).hexdigest() if task.path else None
-    except OSError:
-        return None
+    """sha256 of the task file as it was read, so --resume notices a task that changed under it."""
+    return task.sha256
 
 
 def summarize(cfg: RunConfig, results: list[TrialResult], task_sha256: str | None = None) -> dict:

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 from ..errors import SimAssemblyError
 from ..policies import make_policy
-from ..tasks import TaskSpec, get_task
+from ..tasks import TaskSpec
 from .trial import TrialResult, failed_result, run_trial
 
 if TYPE_CHECKING:
@@ -52,11 +52,11 @@ class WorkerDiedError(SimAssemblyError):
 
 
 # ----------------------------------------------------------------------------- trials (serial or in workers)
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # eq=False: hashed by identity (a run keys its jobs)
 class TrialJob:
     """Everything a (possibly spawned) process needs to run one trial; picklable."""
 
-    task: str
+    task: TaskSpec  # the spec as read once by the parent: workers never re-read the task file
     policy: str
     seed: int
     split: str = "test"
@@ -74,16 +74,16 @@ _WORKER_POLICIES: dict[PolicyKey, Policy] = {}  # a worker process builds each p
 def run_job(job: TrialJob, policies: dict[PolicyKey, Policy], on_tick: Callable | None = None) -> TrialResult:
     """One trial, its policy from ``policies`` (built by make_policy on first use); a bug inside the
     trial becomes an ``internal_error`` result so the other trials go on."""
-    task = get_task(job.task)
-    key = (job.policy, job.pose_noise, job.task, job.checkpoint)
+    task = job.task
+    key = (job.policy, job.pose_noise, task.name, job.checkpoint)
     if key not in policies:
-        policies[key] = make_policy(job.policy, pose_noise=job.pose_noise, task=job.task, checkpoint=job.checkpoint)
+        policies[key] = make_policy(job.policy, pose_noise=job.pose_noise, task=task.name, checkpoint=job.checkpoint)
     policy = policies[key]
     video = None
     if job.video is not None:
         from ..sim.video import TrialVideo
 
-        video = TrialVideo(job.video, job.task, job.policy, job.seed)
+        video = TrialVideo(job.video, task.name, job.policy, job.seed)
     ticks = [f for f in (video.on_tick if video else None, on_tick) if f is not None]
     tick = ticks[0] if len(ticks) == 1 else (lambda scene: [f(scene) for f in ticks]) if ticks else None
     try:

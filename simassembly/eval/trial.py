@@ -17,7 +17,6 @@ import numpy as np
 from ..control.executor import Executor, ExecutorConfig
 from ..control.planner import PlannerConfig, plan_assembly
 from ..errors import PlanningError
-from ..families import generate_pair
 from ..families.base import ObjectPair
 from ..geometry import relative_pose_error
 from ..policies.base import GroundTruth, Policy, PosePrediction
@@ -88,7 +87,7 @@ class TrialSetup:
 def setup_trial(task: TaskSpec, seed: int, split: str = "test") -> TrialSetup:
     t0 = time.perf_counter()
     shape_seed = trial_shape_seed(task, seed, split)
-    pair = generate_pair(task.name, task.generator, shape_seed, task.shape_ranges)
+    pair = task.make_pair(shape_seed)
     scene = build_scene(task, pair, trial_rng(seed))
     return TrialSetup(task, seed, shape_seed, pair, scene, {"build": time.perf_counter() - t0})
 
@@ -145,7 +144,7 @@ def execute_prediction(setup: TrialSetup, policy_name: str, pred: PosePrediction
 
     t3 = time.perf_counter()
     ex = Executor(scene, executor_config, on_tick=on_tick)
-    run = ex.execute(plan)
+    run = ex.execute(plan.steps)
     if run.failure is None:
         bad = ex.hold(task.success.settle_time)
         if bad:

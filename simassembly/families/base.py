@@ -1,4 +1,16 @@
-"""What a pair generator produces: two parts in the canonical assembled frame, plus what a robot needs.
+"""A task family's interface (:class:`Family`) and what its generator produces (:class:`ObjectPair`).
+
+A family is one module in this package (docs/design.md, "Task families"): a :class:`Family`
+subclass decorated with :func:`simassembly.families.register_family`, holding
+
+* ``shape_keys``: its generator's parameter names, in the order they are drawn (their ranges come
+  from the task file's ``[shape]`` table alone);
+* ``Features``: a frozen dataclass of the named lengths its success predicate reads;
+* ``Criteria``: a frozen dataclass of its success thresholds (the task file's ``[success]`` keys
+  beyond the generic ones; a field whose ``metadata["unit"]`` is ``"mm"`` or ``"deg"`` is written
+  in the file with that suffix and held in metres or radians);
+* ``generate(params, shape_seed)`` and ``check(T_b_a, pair, criteria)``, both abstract: a family
+  without its physical predicate cannot be registered.
 
 Frames
 ------
@@ -10,7 +22,7 @@ the exception: the socket's back lies on the wall plane y=0, A inserts along
 pose ``T_world_part`` is the pose a policy must recover, and assembled means
 ``T_world_a == T_world_b``.
 
-TCP frame (shared with ``simassembly.robot``): origin midway between the
+TCP frame (shared with ``simassembly.sim.robot``): origin midway between the
 finger pads' inner faces, +z the approach direction (out of the flange,
 towards the object), +y along the closing line (pad to pad), x = y cross z.
 A parallel-jaw grasp is unchanged by a 180-degree turn about z; the planner
@@ -19,8 +31,10 @@ adds that equivalent itself.
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import numpy as np
 import trimesh
@@ -34,7 +48,7 @@ class Part:
 
     ``collision``: convex pieces (each a watertight convex trimesh) that MuJoCo
     collides; ``None`` means "run CoACD on ``mesh``" (cached, see
-    ``simassembly.pairs.collision``). ``mass`` [kg], ``friction``: sliding
+    ``simassembly.families.collision``). ``mass`` [kg], ``friction``: sliding
     friction coefficient, ``rgba`` colour. ``piece_friction``: one coefficient per
     ``collision`` piece instead (e.g. a socket whose hole walls grip like contact
     springs while its face is smooth plastic); MuJoCo takes the larger of two geoms',
@@ -89,8 +103,8 @@ class ObjectPair:
 
     ``insertion_axis``: unit vector in the canonical frame along which A moves
     in its last approach (cup/flower/bread: (0,0,-1); plug: (0,-1,0)).
-    ``features``: named scalars the task's physical success check reads (each
-    generator documents its keys), e.g. ``slot_top_z`` [m].
+    ``features``: an instance of the family's ``Features`` dataclass: the lengths
+    its physical success check reads, e.g. ``slot_top_z`` [m].
     ``params``: the sampled generator parameters, for reports.
     """
 
@@ -103,5 +117,33 @@ class ObjectPair:
     grasps: tuple[Grasp, ...]
     rest_poses: tuple[RestPose, ...]
     insertion_axis: np.ndarray
-    features: Mapping[str, float] = field(default_factory=dict)
+    features: Any = None
     params: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class NoCriteria:
+    """A family whose predicate needs no threshold of its own (its geometry decides)."""
+
+
+class Family(abc.ABC):
+    """One task family: the generator of its pairs and its physical success predicate.
+
+    Subclasses set the class attributes and implement both methods; they are registered
+    (and instantiated once) by :func:`simassembly.families.register_family`.
+    """
+
+    name: ClassVar[str]
+    shape_keys: ClassVar[tuple[str, ...]]
+    Features: ClassVar[type]
+    Criteria: ClassVar[type] = NoCriteria
+
+    @abc.abstractmethod
+    def generate(self, params: Mapping[str, float], shape_seed: int) -> ObjectPair:
+        """The pair for the sampled ``params`` (one value per ``shape_keys`` entry, [m] unless the
+        module says otherwise); ``shape_seed`` is recorded on the pair and seeds nothing else."""
+
+    @abc.abstractmethod
+    def check(self, T_b_a: np.ndarray, pair: ObjectPair, criteria: Any) -> str | None:
+        """The family's physical condition on A's pose in B's frame ``T_b_a`` (4x4): ``None`` when
+        it holds, else ``"reason: detail"`` (the reason is a trial's failure name)."""

@@ -26,40 +26,33 @@ Grasp: from above on the top edge, TCP z = canonical -z, TCP y = canonical y
 Rest pose: the slice upright in a rack (a block with a slot, 1.5 mm clearance
 per side, the slice ``rack_depth`` deep in it).
 
-Features: ``slot_top_z``, ``slot_floor_z``, ``slot_half_x``, ``slot_half_y``,
-``bread_height``, ``bread_top_z``.
+Success: the slice's bottom corners inside the slot's footprint and at least
+``min_inserted_fraction`` of its height below the slot top.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import Symmetry, make_pose
-from .base import Grasp, ObjectPair, Part, RestPose
-from .primitives import chamfered_rect, pocketed_prism, prism, sample_params, top_down_rotation
-
-DEFAULTS: dict[str, tuple[float, float]] = {
-    "toaster_length": (0.250, 0.300),
-    "toaster_width": (0.150, 0.200),
-    "toaster_height": (0.160, 0.200),
-    "corner_chamfer": (0.015, 0.030),
-    "slot_clearance_x": (0.004, 0.008),
-    "slot_clearance_y": (0.004, 0.008),
-    "slot_depth": (0.055, 0.065),
-    "bread_width": (0.090, 0.110),
-    "bread_thickness": (0.012, 0.018),
-    "bread_height": (0.095, 0.110),
-    "crust_height": (0.015, 0.025),
-    "rack_depth": (0.015, 0.025),
-}
+from ..geometry import Symmetry, make_pose, transform_points
+from ..hardware import PAD_HALF_LENGTH
+from .base import Family, Grasp, ObjectPair, Part, RestPose
+from .primitives import chamfered_rect, pocketed_prism, prism, top_down_rotation
+from .registry import register_family
 
 TCP_BELOW_TOP = 0.011  # [m]
-PAD_HALF_LENGTH = 0.01875  # 2F-85 pad, half its 37.5 mm along the approach axis [m]
 PAD_ABOVE_TOASTER = 0.0085  # pads' lowest point above the toaster top when inserted [m]
 RACK_CLEARANCE, RACK_FLOOR, RACK_RIM = 0.0015, 0.005, 0.015  # [m]
 TOASTER_MASS, BREAD_DENSITY, STAND_MASS = 1.5, 250.0, 0.5  # [kg], [kg/m^3], [kg]
+
+
+def _bottom_corners(mesh) -> tuple[tuple[float, float, float], ...]:
+    """The four corners of the slice's bounding box at its bottom face (A's frame) [m]."""
+    lo, hi = mesh.bounds
+    return tuple((float(x), float(y), float(lo[2])) for x in (lo[0], hi[0]) for y in (lo[1], hi[1]))
 
 
 def _slice_outline(width: float, height: float, crust: float) -> np.ndarray:
@@ -70,9 +63,47 @@ def _slice_outline(width: float, height: float, crust: float) -> np.ndarray:
     return np.concatenate([[[-hw + ch, 0.0], [hw - ch, 0.0], [hw, ch]], top, [[-hw, ch]]])
 
 
-def generate(shape_seed: int, ranges: Mapping[str, Sequence[float]] | None = None) -> ObjectPair:
-    """One toaster + bread slice pair, deterministic in ``shape_seed``."""
-    p = sample_params("bread", DEFAULTS, ranges, shape_seed)
+@dataclass(frozen=True)
+class BreadFeatures:
+    """Lengths of one toaster + slice in the canonical frame [m]."""
+
+    slot_top_z: float
+    slot_floor_z: float
+    slot_half_x: float
+    slot_half_y: float
+    bread_height: float
+    bread_top_z: float
+    bread_bottom_corners: tuple[tuple[float, float, float], ...]  # the slice's four lowest corners, A's frame
+
+
+@dataclass(frozen=True)
+class BreadCriteria:
+    min_inserted_fraction: float  # of the slice's height, below the slot top
+
+
+@register_family
+class Bread(Family):
+    name = "bread"
+    shape_keys = ("toaster_length", "toaster_width", "toaster_height", "corner_chamfer", "slot_clearance_x", "slot_clearance_y",
+                  "slot_depth", "bread_width", "bread_thickness", "bread_height", "crust_height", "rack_depth")
+    Features = BreadFeatures
+    Criteria = BreadCriteria
+
+    def generate(self, params: Mapping[str, float], shape_seed: int) -> ObjectPair:
+        return _generate(dict(params), shape_seed)
+
+    def check(self, T_b_a: np.ndarray, pair: ObjectPair, criteria: BreadCriteria) -> str | None:
+        f: BreadFeatures = pair.features
+        c = transform_points(T_b_a, np.array(f.bread_bottom_corners))
+        inside = np.all(np.abs(c[:, 0]) <= f.slot_half_x) and np.all(np.abs(c[:, 1]) <= f.slot_half_y)
+        depth = f.slot_top_z - float(c[:, 2].max())  # how far the highest bottom corner is below the slot top
+        if not inside or depth < criteria.min_inserted_fraction * f.bread_height:
+            return f"bread_not_in_slot: bottom {'inside' if inside else 'outside'} the slot, {depth * 1000:.0f} mm below its top"
+        return None
+
+
+def _generate(p: dict[str, float], shape_seed: int) -> ObjectPair:
+    """One toaster + bread slice pair from its sampled parameters."""
     Ht, bw, bt, bh = p["toaster_height"], p["bread_width"], p["bread_thickness"], p["bread_height"]
     depth = min(p["slot_depth"], bh - TCP_BELOW_TOP - PAD_HALF_LENGTH - PAD_ABOVE_TOASTER)
     hx, hy = 0.5 * bw + p["slot_clearance_x"], 0.5 * bt + p["slot_clearance_y"]
@@ -103,13 +134,7 @@ def generate(shape_seed: int, ranges: Mapping[str, Sequence[float]] | None = Non
         grasps=(grasp,),
         rest_poses=(RestPose(T_support_a, stand),),
         insertion_axis=np.array([0.0, 0.0, -1.0]),
-        features={
-            "slot_top_z": Ht,
-            "slot_floor_z": floor_z,
-            "slot_half_x": hx,
-            "slot_half_y": hy,
-            "bread_height": bh,
-            "bread_top_z": floor_z + bh,
-        },
+        features=BreadFeatures(slot_top_z=Ht, slot_floor_z=floor_z, slot_half_x=hx, slot_half_y=hy, bread_height=bh,
+                               bread_top_z=floor_z + bh, bread_bottom_corners=_bottom_corners(bread_mesh)),
         params={**p, "slot_depth": depth},
     )

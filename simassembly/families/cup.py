@@ -24,45 +24,70 @@ Grasps: four yaws (0, 45, 90, 135 deg) of a top-down grasp on the knob (TCP z
 lower edge stays >= 3 mm above the disc top; width = knob diameter.
 Rest pose: the lid right side up on the table, resting on its lip.
 
-Features: ``rim_z`` (cup top height), ``cup_inner_radius`` (at the rim),
-``lid_seat_z`` (lid disc underside = rim_z), ``lip_depth``,
-``lip_clearance``, ``knob_top_z``.
+Success (``[success]`` of the task file, beyond the generic pose tolerance): the lid's underside
+within ``seat_tolerance_mm`` of the rim and tilted at most ``level_tolerance_deg``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..geometry import Symmetry, make_pose
-from .base import Grasp, ObjectPair, Part, RestPose
-from .primitives import revolve, revolved_pieces, sample_params, top_down_rotation
-
-DEFAULTS: dict[str, tuple[float, float]] = {
-    "outer_radius": (0.035, 0.045),
-    "height": (0.080, 0.110),
-    "wall": (0.003, 0.004),
-    "taper": (0.0, 0.005),
-    "bottom": (0.005, 0.005),
-    "lid_overhang": (0.001, 0.003),
-    "lid_thickness": (0.005, 0.005),
-    "lip_clearance": (0.0015, 0.0025),
-    "lip_depth": (0.008, 0.012),
-    "lip_thickness": (0.003, 0.003),
-    "knob_radius": (0.010, 0.014),
-    "knob_height": (0.020, 0.025),
-}
+from ..hardware import PAD_HALF_LENGTH
+from .base import Family, Grasp, ObjectPair, Part, RestPose
+from .primitives import revolve, revolved_pieces, top_down_rotation
+from .registry import register_family
 
 SEGMENTS = 24  # wedges per annular wall
-PAD_HALF_LENGTH = 0.01875  # 2F-85 pad, half its 37.5 mm along the approach axis [m]
 PAD_DISC_MARGIN = 0.0035  # pads' lower edge above the lid disc [m]
 CUP_MASS, LID_MASS = 0.25, 0.06  # [kg]
 
 
-def generate(shape_seed: int, ranges: Mapping[str, Sequence[float]] | None = None) -> ObjectPair:
-    """One cup + lid pair, deterministic in ``shape_seed``."""
-    p = sample_params("cup", DEFAULTS, ranges, shape_seed)
+@dataclass(frozen=True)
+class CupFeatures:
+    """Lengths of one cup + lid in the canonical frame [m]."""
+
+    rim_z: float  # cup top height
+    cup_inner_radius: float  # at the rim
+    lid_seat_z: float  # lid disc underside (= rim_z when assembled)
+    lip_depth: float
+    lip_clearance: float
+    knob_top_z: float
+
+
+@dataclass(frozen=True)
+class CupCriteria:
+    seat_tolerance: float = field(metadata={"unit": "mm"})  # [m] lid underside to rim
+    level_tolerance: float = field(metadata={"unit": "deg"})  # [rad] lid tilt
+
+
+@register_family
+class Cup(Family):
+    name = "cup"
+    shape_keys = ("outer_radius", "height", "wall", "taper", "bottom", "lid_overhang", "lid_thickness", "lip_clearance",
+                  "lip_depth", "lip_thickness", "knob_radius", "knob_height")
+    Features = CupFeatures
+    Criteria = CupCriteria
+
+    def generate(self, params: Mapping[str, float], shape_seed: int) -> ObjectPair:
+        return _generate(dict(params), shape_seed)
+
+    def check(self, T_b_a: np.ndarray, pair: ObjectPair, criteria: CupCriteria) -> str | None:
+        f: CupFeatures = pair.features
+        seat = float(T_b_a[2, 3] + f.lid_seat_z) - f.rim_z
+        tilt = math.acos(float(np.clip(T_b_a[2, 2], -1.0, 1.0)))
+        if abs(seat) > criteria.seat_tolerance or tilt > criteria.level_tolerance:
+            return f"lid_not_seated: underside {seat * 1000:+.1f} mm from the rim, tilted {math.degrees(tilt):.1f} deg"
+        return None
+
+
+def _generate(p: dict[str, float], shape_seed: int) -> ObjectPair:
+    """One cup + lid pair from its sampled parameters."""
     R, H, w, t, b = p["outer_radius"], p["height"], p["wall"], p["taper"], p["bottom"]
 
     def r_out(z: float) -> float:
@@ -78,6 +103,9 @@ def generate(shape_seed: int, ranges: Mapping[str, Sequence[float]] | None = Non
     RL, tl, ld, lt = R + p["lid_overhang"], p["lid_thickness"], p["lip_depth"], p["lip_thickness"]
     lo = r_in(H - ld) - p["lip_clearance"]
     li = lo - lt
+    if li <= 0.0 or H - ld <= b:
+        raise ConfigError(f"cup: lip_clearance {p['lip_clearance'] * 1000:.1f} mm + lip_thickness {lt * 1000:.1f} mm leave no lip "
+                          f"inside a {r_in(H - ld) * 1000:.1f} mm bore, or lip_depth {ld * 1000:.1f} mm reaches the floor")
     kr, kh = p["knob_radius"], p["knob_height"]
     top = H + tl
     lid_mesh = revolve(
@@ -102,13 +130,7 @@ def generate(shape_seed: int, ranges: Mapping[str, Sequence[float]] | None = Non
         grasps=grasps,
         rest_poses=rest,
         insertion_axis=np.array([0.0, 0.0, -1.0]),
-        features={
-            "rim_z": H,
-            "cup_inner_radius": R - w,
-            "lid_seat_z": H,
-            "lip_depth": ld,
-            "lip_clearance": p["lip_clearance"],
-            "knob_top_z": top + kh,
-        },
+        features=CupFeatures(rim_z=H, cup_inner_radius=R - w, lid_seat_z=H, lip_depth=ld, lip_clearance=p["lip_clearance"],
+                             knob_top_z=top + kh),
         params=p,
     )

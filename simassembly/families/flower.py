@@ -29,42 +29,25 @@ Rest pose: the flower lying along the support x axis on a stand of two
 90-degree V-blocks, one under the stem near its bottom and one cradling the
 head, its stem axis ``stand_height`` above the table.
 
-Features: ``rim_z``, ``neck_inner_radius``, ``neck_bottom_z`` (where the
-neck's bore starts to widen into the body), ``stem_bottom_z``,
-``head_bottom_z``.
+Success: the stem's foot inside the neck's radius and below the rim (the geometry decides; no
+thresholds of its own).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import Symmetry, make_pose, rot_y
-from .base import Grasp, ObjectPair, Part, RestPose
-from .primitives import prism, revolve, revolved_pieces, sample_params, union
-
-DEFAULTS: dict[str, tuple[float, float]] = {
-    "body_radius": (0.040, 0.055),
-    "base_ratio": (0.60, 0.80),
-    "bulge_frac": (0.30, 0.45),
-    "height": (0.140, 0.170),
-    "neck_length": (0.030, 0.045),
-    "neck_inner_radius": (0.009, 0.013),
-    "neck_wall": (0.003, 0.003),
-    "wall": (0.004, 0.005),
-    "floor": (0.010, 0.015),
-    "stem_radius": (0.004, 0.005),
-    "stem_length": (0.210, 0.260),
-    "head_radius": (0.018, 0.028),
-    "head_aspect": (0.50, 0.80),
-    "stem_gap": (0.0, 0.003),
-    "stand_height": (0.050, 0.060),
-}
+from ..geometry import Symmetry, make_pose, rot_y, transform_points
+from ..hardware import PAD_HALF_WIDTH
+from .base import Family, Grasp, NoCriteria, ObjectPair, Part, RestPose
+from .primitives import prism, revolve, revolved_pieces, union
+from .registry import register_family
 
 SEGMENTS = 16
 BODY_BANDS = 7
-PAD_HALF_WIDTH = 0.011  # 2F-85 pad, half its 22 mm width (along the stem here) [m]
 RIM_CLEARANCE = 0.015  # pads' edge above the rim when inserted [m]
 HEAD_CLEARANCE = 0.030  # TCP below the head [m]
 SUPPORT_CLEARANCE = 0.035  # TCP to the nearest stand support along the stem [m]
@@ -105,9 +88,39 @@ def _v_block(x_c: float, half_len: float, half_w: float, apex: float, top: float
     return [prism(half, x_c - half_len, x_c + half_len, axis="x") for half in (left, right)]
 
 
-def generate(shape_seed: int, ranges: Mapping[str, Sequence[float]] | None = None) -> ObjectPair:
-    """One vase + flower pair, deterministic in ``shape_seed``."""
-    p = sample_params("flower", DEFAULTS, ranges, shape_seed)
+@dataclass(frozen=True)
+class FlowerFeatures:
+    """Lengths of one vase + flower in the canonical frame [m]."""
+
+    rim_z: float
+    neck_inner_radius: float
+    neck_bottom_z: float  # where the neck's bore starts to widen into the body
+    stem_bottom_z: float
+    head_bottom_z: float
+
+
+@register_family
+class Flower(Family):
+    name = "flower"
+    shape_keys = ("body_radius", "base_ratio", "bulge_frac", "height", "neck_length", "neck_inner_radius", "neck_wall", "wall",
+                  "floor", "stem_radius", "stem_length", "head_radius", "head_aspect", "stem_gap", "stand_height")
+    Features = FlowerFeatures
+    Criteria = NoCriteria
+
+    def generate(self, params: Mapping[str, float], shape_seed: int) -> ObjectPair:
+        return _generate(dict(params), shape_seed)
+
+    def check(self, T_b_a: np.ndarray, pair: ObjectPair, criteria: NoCriteria) -> str | None:
+        f: FlowerFeatures = pair.features
+        foot = transform_points(T_b_a, np.array([[0.0, 0.0, f.stem_bottom_z]]))[0]
+        r = float(np.hypot(foot[0], foot[1]))
+        if r > f.neck_inner_radius or foot[2] > f.rim_z:
+            return f"stem_not_in_neck: stem foot {r * 1000:.1f} mm off axis, {(foot[2] - f.rim_z) * 1000:+.0f} mm from the rim"
+        return None
+
+
+def _generate(p: dict[str, float], shape_seed: int) -> ObjectPair:
+    """One vase + flower pair from its sampled parameters."""
     H, fl = p["height"], p["floor"]
     r_out, r_in, zn = _vase_profile(p)
 
@@ -172,12 +185,7 @@ def generate(shape_seed: int, ranges: Mapping[str, Sequence[float]] | None = Non
         grasps=grasps,
         rest_poses=(RestPose(T_support_a, stand),),
         insertion_axis=np.array([0.0, 0.0, -1.0]),
-        features={
-            "rim_z": H,
-            "neck_inner_radius": p["neck_inner_radius"],
-            "neck_bottom_z": neck_bottom,
-            "stem_bottom_z": z_sb,
-            "head_bottom_z": z_st - c,
-        },
+        features=FlowerFeatures(rim_z=H, neck_inner_radius=p["neck_inner_radius"], neck_bottom_z=neck_bottom, stem_bottom_z=z_sb,
+                                head_bottom_z=z_st - c),
         params={**p, "stem_length": L},
     )

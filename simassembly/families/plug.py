@@ -39,43 +39,27 @@ point 5 mm above the body's bottom; width = body width.
 Rest pose: the plug on the table as oriented canonically (body bottom on
 z=0, pins horizontal in the air), no stand.
 
-Features: ``socket_face_y``, ``pin_length``, ``hole_depth``,
-``pin_half_x``, ``pin_half_z``, ``pin_offset_x``, ``hole_half_x``,
-``hole_half_z``.
+Success: both pin tips within ``pin_lateral_slack_mm`` of their holes' footprint and inside the holes
+to at least ``min_pin_depth_fraction`` of the pin length.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 import trimesh
 
-from ..geometry import Symmetry, make_pose
-from .base import Grasp, ObjectPair, Part, RestPose
-from .primitives import box, chamfered_rect, difference, hull, prism, sample_params, top_down_rotation, union
-
-DEFAULTS: dict[str, tuple[float, float]] = {
-    "socket_size": (0.070, 0.090),
-    "socket_aspect": (1.45, 1.75),
-    "socket_thickness": (0.020, 0.030),
-    "pin_thickness": (0.0020, 0.0025),
-    "pin_width": (0.0060, 0.0070),
-    "pin_length": (0.014, 0.018),
-    "pin_spacing": (0.012, 0.020),
-    "hole_clearance": (0.0005, 0.0010),
-    "hole_extra_depth": (0.002, 0.004),
-    "pin_chamfer": (0.0004, 0.0007),
-    "body_width": (0.030, 0.040),
-    "body_height": (0.030, 0.036),
-    "body_length": (0.040, 0.055),
-    "body_chamfer": (0.002, 0.004),
-}
+from ..geometry import Symmetry, make_pose, transform_points
+from ..hardware import PAD_HALF_LENGTH
+from .base import Family, Grasp, ObjectPair, Part, RestPose
+from .primitives import box, chamfered_rect, difference, hull, prism, top_down_rotation, union
+from .registry import register_family
 
 TAPER_LENGTH = 0.0015  # [m]
 PIN_EMBED = 0.002  # pins start this deep inside the body (clean union) [m]
 BACK_MIN = 0.003  # socket material behind the holes [m]
-PAD_HALF_LENGTH = 0.01875  # 2F-85 pad, half its 37.5 mm along the approach axis [m]
 PAD_ABOVE_BOTTOM = 0.005  # [m]
 PLUG_MASS, SOCKET_MASS = 0.06, 0.2  # [kg]
 # friction: the socket's smooth face layer (0.35, geom priority 1 so it decides every contact on the face:
@@ -97,9 +81,52 @@ def _pin(x_c: float, hx: float, hz: float, y_root: float, y_tip: float, chamfer:
     )
 
 
-def generate(shape_seed: int, ranges: Mapping[str, Sequence[float]] | None = None) -> ObjectPair:
-    """One socket + plug pair, deterministic in ``shape_seed``."""
-    p = sample_params("plug", DEFAULTS, ranges, shape_seed)
+@dataclass(frozen=True)
+class PlugFeatures:
+    """Lengths of one socket + plug in the canonical frame [m]."""
+
+    socket_face_y: float
+    pin_length: float
+    hole_depth: float
+    pin_half_x: float
+    pin_half_z: float
+    pin_offset_x: float  # each pin's centre from x = 0
+    hole_half_x: float
+    hole_half_z: float
+
+
+@dataclass(frozen=True)
+class PlugCriteria:
+    min_pin_depth_fraction: float  # of the pin length, inside its hole
+    pin_lateral_slack: float = field(metadata={"unit": "mm"})  # [m] a tip's allowance beyond the pin's footprint
+
+
+@register_family
+class Plug(Family):
+    name = "plug"
+    shape_keys = ("socket_size", "socket_aspect", "socket_thickness", "pin_thickness", "pin_width", "pin_length", "pin_spacing",
+                  "hole_clearance", "hole_extra_depth", "pin_chamfer", "body_width", "body_height", "body_length", "body_chamfer")
+    Features = PlugFeatures
+    Criteria = PlugCriteria
+
+    def generate(self, params: Mapping[str, float], shape_seed: int) -> ObjectPair:
+        return _generate(dict(params), shape_seed)
+
+    def check(self, T_b_a: np.ndarray, pair: ObjectPair, criteria: PlugCriteria) -> str | None:
+        f: PlugFeatures = pair.features
+        # pin tips in A's frame: at the front face minus the pin length, both sides of the centre
+        tips = transform_points(T_b_a, np.array([[sx * f.pin_offset_x, f.socket_face_y - f.pin_length, 0.0] for sx in (-1.0, 1.0)]))
+        depth = f.socket_face_y - tips[:, 1]  # inside the holes along -y
+        slack = criteria.pin_lateral_slack
+        lateral_ok = np.all(np.abs(np.abs(tips[:, 0]) - f.pin_offset_x) <= f.pin_half_x + slack) and np.all(
+            np.abs(tips[:, 2]) <= f.pin_half_z + slack)
+        if not lateral_ok or np.any(depth < criteria.min_pin_depth_fraction * f.pin_length):
+            return f"pins_not_inserted: pin depths {depth.min() * 1000:.1f}/{depth.max() * 1000:.1f} mm of {f.pin_length * 1000:.0f} mm"
+        return None
+
+
+def _generate(p: dict[str, float], shape_seed: int) -> ObjectPair:
+    """One socket + plug pair from its sampled parameters."""
     S, L = p["socket_size"], p["pin_length"]
     px, pz = 0.5 * p["pin_width"], 0.5 * p["pin_thickness"]
     o = 0.5 * p["pin_spacing"]
@@ -178,15 +205,7 @@ def generate(shape_seed: int, ranges: Mapping[str, Sequence[float]] | None = Non
         grasps=(grasp,),
         rest_poses=(rest,),
         insertion_axis=np.array([0.0, -1.0, 0.0]),
-        features={
-            "socket_face_y": ts,
-            "pin_length": L,
-            "hole_depth": hd,
-            "pin_half_x": px,
-            "pin_half_z": pz,
-            "pin_offset_x": o,
-            "hole_half_x": hx,
-            "hole_half_z": hz,
-        },
+        features=PlugFeatures(socket_face_y=ts, pin_length=L, hole_depth=hd, pin_half_x=px, pin_half_z=pz, pin_offset_x=o,
+                              hole_half_x=hx, hole_half_z=hz),
         params={**p, "socket_thickness": ts},
     )

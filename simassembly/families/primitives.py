@@ -2,8 +2,6 @@
 
 One home for the shapes every generator builds from:
 
-* :func:`sample_params` draws a generator's parameters from ``[lo, hi]``
-  ranges (validated, defaults filled in) with one ``np.random.Generator``.
 * Convex solids: :func:`hull`, :func:`box`, :func:`prism` (a convex polygon
   extruded along an axis), :func:`clip_polygon` (a convex polygon cut by a
   half-plane, still convex).
@@ -22,52 +20,12 @@ Lengths in metres. Every mesh returned is watertight with outward normals.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import trimesh
 
-from ..errors import ConfigError
 from ..geometry import rot_y, rot_z
-
-# ----------------------------------------------------------------- parameters
-
-
-def check_ranges(
-    name: str, defaults: Mapping[str, tuple[float, float]], ranges: Mapping[str, Sequence[float]] | None
-) -> dict[str, tuple[float, float]]:
-    """Validate ``ranges`` against a generator's ``defaults``; return the merged ranges.
-
-    Raises :class:`ConfigError` naming an unknown key (listing the valid ones)
-    or a malformed range (not two finite numbers ``lo <= hi``).
-    """
-    merged = {k: (float(lo), float(hi)) for k, (lo, hi) in defaults.items()}
-    for key, rng in dict(ranges or {}).items():
-        if key not in defaults:
-            raise ConfigError(f"generator {name!r}: unknown shape key {key!r}; valid keys: {', '.join(sorted(defaults))}")
-        try:
-            lo, hi = (float(v) for v in rng)  # type: ignore[union-attr]
-        except (TypeError, ValueError):
-            raise ConfigError(f"generator {name!r}: shape range {key!r} must be [lo, hi] numbers, got {rng!r}") from None
-        if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi:
-            raise ConfigError(f"generator {name!r}: shape range {key!r} must be finite with lo <= hi, got {[lo, hi]}")
-        merged[key] = (lo, hi)
-    return merged
-
-
-def sample_params(
-    name: str, defaults: Mapping[str, tuple[float, float]], ranges: Mapping[str, Sequence[float]] | None, shape_seed: int
-) -> dict[str, float]:
-    """Draw one value per key, uniformly in its range, from ``default_rng(shape_seed)``.
-
-    Keys are drawn in the order of ``defaults`` and each draws exactly one
-    uniform, so narrowing one range never changes another key's value.
-    """
-    merged = check_ranges(name, defaults, ranges)
-    rng = np.random.default_rng(shape_seed)
-    u = rng.random(len(defaults))
-    return {k: lo + (hi - lo) * float(ui) for (k, (lo, hi)), ui in zip(merged.items(), u, strict=False)}
-
 
 # ------------------------------------------------------------------- convex solids
 

@@ -16,7 +16,7 @@ From them, the transform taking observed points to canonical::
     p_canon = R_canon_obs @ (p_obs - c) + t_canon,
     R_canon_obs = R_obs_canon^T,  t_canon = -R_canon_obs @ offset,
 
-and as a 4x4 ``M_X = T_canonical_observed`` (DESIGN §3) by
+and as a 4x4 ``M_X = T_canonical_observed`` (docs/design.md, "Pose algebra") by
 :meth:`PoseOutput.to_matrix` / :func:`pose_to_matrix`. Training targets
 come from ``M_X`` and the centroid by :func:`targets_from_matrix`.
 

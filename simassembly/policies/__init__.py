@@ -46,7 +46,7 @@ def _learned(name: str) -> Callable[..., Policy]:
     return make
 
 
-LEARNED_NAMES = tuple(LEARNED)  # policies/twobytwo.py imports torch only when a policy is made
+LEARNED_NAMES = tuple(LEARNED)  # policies/learned.py imports torch only when a policy is made
 _FACTORIES: dict[str, Callable[..., Policy]] = {"oracle": _oracle, "noisy-oracle": _noisy_oracle,
                                                 **{n: _learned(n) for n in LEARNED_NAMES}}
 POLICY_NAMES = tuple(sorted(_FACTORIES))

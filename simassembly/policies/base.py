@@ -1,4 +1,4 @@
-"""The policy interface: point clouds in, one pose per object out (DESIGN.md §3).
+"""The policy interface: point clouds in, one pose per object out (docs/design.md, "Pose algebra").
 
 A policy maps the observed world-frame clouds of A and B to, for each object,
 ``M_X = T_canonical_observed``: the 4x4 transform taking its observed points to

@@ -25,7 +25,6 @@ from .base import Policy, PosePrediction
 
 POLICY_ROOT = policies_dir()
 CHECKPOINT_DIR = POLICY_ROOT / "twobytwo"
-FORMAT = "simassembly-twobytwo-v1"
 
 
 @dataclass(frozen=True)
@@ -37,8 +36,8 @@ class LearnedSpec:
     description: str
 
 
-#: Every learned policy. ``twobytwo`` is the shipped network (time-budgeted, issue 3); the others are the
-#: comparison set (issue 4), trained by ``python -m simassembly.train_baselines`` on a fixed step budget.
+#: Every learned policy. ``twobytwo`` is the shipped network (trained on a time budget); the others are the
+#: comparison set, trained by ``python -m simassembly.train_baselines`` on a fixed step budget.
 LEARNED: dict[str, LearnedSpec] = {
     "twobytwo": LearnedSpec("twobytwo", "", "2BY2 two-step, two-scale VN-DGCNN (shipped, time budget)"),
     "twobytwo-matched": LearnedSpec("ablations/twobytwo", "", "2BY2 two-step, two-scale VN-DGCNN (matched budget)"),
@@ -62,33 +61,6 @@ def checkpoint_path(task: str | None, checkpoint: str | Path | None, folder: Pat
     return folder / f"{task}.pt"
 
 
-def load_network(path: Path):
-    """(network in eval mode, its payload) from a checkpoint file; CheckpointError names what is wrong."""
-    import torch
-
-    from ..learning.models import build_network, config_from_dict
-
-    if not path.exists():
-        avail = sorted(p.name for p in path.parent.glob("*.pt") if not p.name.endswith(".ckpt.pt")) \
-            if path.parent.exists() else []
-        raise CheckpointError(f"checkpoint {path} does not exist; checkpoints in {path.parent}: "
-                              f"{', '.join(avail) or 'none'}")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:  # torch raises many types for a truncated/corrupt file
-        raise CheckpointError(f"checkpoint {path} is corrupt or not a torch file: {type(exc).__name__}: {exc}") from exc
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise CheckpointError(f"checkpoint {path} is not a {FORMAT} file")
-    try:
-        arch = payload.get("arch", "twostep")  # checkpoints before the baselines carry no arch: two-step
-        net = build_network(arch, config_from_dict(arch, dict(payload["model_config"])))
-        net.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in payload["state_dict"].items()})
-    except (KeyError, TypeError, RuntimeError, ValueError) as exc:
-        raise CheckpointError(f"checkpoint {path} does not match the network: {exc}") from exc
-    net.eval()
-    return net, payload
-
-
 class LearnedPosePolicy(Policy):
     """Any checkpoint of :mod:`simassembly.train` as a policy."""
 
@@ -96,10 +68,12 @@ class LearnedPosePolicy(Policy):
                  threads: int = 1):
         import torch
 
-        torch.set_num_threads(threads)  # 1 thread beats 2 on these shared CPUs (DESIGN.md §7)
+        torch.set_num_threads(threads)  # 1 thread beats 2 on these shared CPUs (docs/design.md, "Learning")
         self.name = name
         folder = checkpoint_dir(name) if name in LEARNED else CHECKPOINT_DIR
         self.path = checkpoint_path(task, checkpoint, folder)
+        from ..learning.checkpoints import load_network
+
         self.net, self.payload = load_network(self.path)
         self.n_points = int(self.payload["model_config"]["n_points"])
         layouts = self.payload.get("info", {}).get("layouts", {})

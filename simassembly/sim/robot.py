@@ -20,6 +20,7 @@ import os
 import pathlib
 from dataclasses import dataclass
 
+import mink
 import mujoco
 import numpy as np
 
@@ -98,15 +99,8 @@ def robot_spec() -> mujoco.MjSpec:
 
 
 def _subtree_bodies(model: mujoco.MjModel, root: str) -> list[int]:
-    root_id = _require_id(model, mujoco.mjtObj.mjOBJ_BODY, root)
-    ids = []
-    for b in range(model.nbody):
-        a = b
-        while a > 0 and a != root_id:
-            a = model.body_parentid[a]
-        if a == root_id:
-            ids.append(b)
-    return ids
+    """Ids of ``root`` and every body below it, in model order (mink's subtree walk, sorted)."""
+    return sorted(mink.utils.get_subtree_body_ids(model, _require_id(model, mujoco.mjtObj.mjOBJ_BODY, root)))
 
 
 def robot_body_names(model: mujoco.MjModel) -> list[str]:
@@ -120,12 +114,9 @@ def gripper_geom_names(model: mujoco.MjModel) -> list[str]:
     Visual-only geoms (contype = conaffinity = 0) are left out: they take part in no
     contact, so collision avoidance has nothing to check on them.
     """
-    bodies = set(_subtree_bodies(model, GRIPPER_ROOT_BODY))
-    return [
-        model.geom(g).name
-        for g in range(model.ngeom)
-        if model.geom_bodyid[g] in bodies and (model.geom_contype[g] or model.geom_conaffinity[g])
-    ]
+    root = _require_id(model, mujoco.mjtObj.mjOBJ_BODY, GRIPPER_ROOT_BODY)
+    return [model.geom(g).name for g in sorted(mink.utils.get_subtree_geom_ids(model, root))
+            if model.geom_contype[g] or model.geom_conaffinity[g]]
 
 
 def ctrl_for_opening(width_m: float) -> float:

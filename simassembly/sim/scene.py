@@ -12,7 +12,6 @@ loads with ``mujoco.MjModel.from_xml_path`` and opens in MuJoCo's viewer
 
 from __future__ import annotations
 
-import math
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,31 +20,19 @@ import mujoco
 import numpy as np
 import trimesh
 
-from ..errors import ConfigError, SimAssemblyError
-from ..families import generate_pair
+from ..errors import SimAssemblyError
 from ..families.base import ObjectPair, Part
 from ..families.collision import collision_parts
-from ..geometry import make_pose, matrix_to_quat_wxyz, rot_x, rot_z
+from ..geometry import make_pose, matrix_to_quat_wxyz
 from ..tasks import TaskSpec
+from ..tasks.initial_pose import TABLE_TOP_Z, InitialPose, sample_initial_pose
 from . import robot
 
-TABLE_TOP_Z = 0.0
 TABLE_X = (-0.35, 1.05)  # [m] table extent in x
 TABLE_Y = (-0.75, 0.75)
 WALL_THICKNESS = 0.04
 WALL_HEIGHT = 0.7
 CAMERAS = ("cam_left", "cam_right", "cam_front")
-MAX_PLACEMENT_TRIES = 200
-
-
-@dataclass(frozen=True)
-class InitialPose:
-    """Sampled start of a trial: where B, A and A's support (table spot or stand) are, world frame."""
-
-    T_world_b: np.ndarray
-    T_world_support: np.ndarray
-    T_world_a: np.ndarray
-    rest_index: int
 
 
 @dataclass
@@ -79,45 +66,6 @@ class Scene:
 
     def pose_b(self) -> np.ndarray:
         return self.body_pose(self.body_b)
-
-
-# ----------------------------------------------------------------------------- sampling
-def _uniform(rng: np.random.Generator, r: tuple[float, float]) -> float:
-    return float(rng.uniform(r[0], r[1])) if r[1] > r[0] else float(r[0])
-
-
-def _footprint_radius(mesh: trimesh.Trimesh, T: np.ndarray) -> tuple[np.ndarray, float]:
-    """Centre (xy) and radius [m] of a circle around a mesh's footprint placed at ``T``."""
-    pts = trimesh.transformations.transform_points(mesh.vertices, T)[:, :2]
-    c = 0.5 * (pts.min(0) + pts.max(0))
-    return c, float(np.linalg.norm(pts - c, axis=1).max())
-
-
-def sample_initial_pose(task: TaskSpec, pair: ObjectPair, rng: np.random.Generator) -> InitialPose:
-    """Random B pose (table: position + yaw; wall: position on the wall + roll) and A on its support, not overlapping."""
-    ip = task.initial_pose
-    for _ in range(MAX_PLACEMENT_TRIES):
-        if task.mount == "wall":
-            # canonical +y (out of the wall) -> world -x: turn +90 deg about z, then roll about the wall normal
-            R = rot_x(_uniform(rng, ip.b_roll)) @ rot_z(math.pi / 2)
-            T_world_b = make_pose(R, [ip.wall_x, _uniform(rng, ip.b_y), _uniform(rng, ip.b_z)])
-        else:
-            T_world_b = make_pose(rot_z(_uniform(rng, ip.b_yaw)), [_uniform(rng, ip.b_x), _uniform(rng, ip.b_y), TABLE_TOP_Z])
-        rest_index = int(rng.integers(len(pair.rest_poses)))
-        rest = pair.rest_poses[rest_index]
-        T_world_support = make_pose(rot_z(_uniform(rng, ip.a_yaw)), [_uniform(rng, ip.a_x), _uniform(rng, ip.a_y), TABLE_TOP_Z])
-        T_world_a = T_world_support @ rest.T_support_a
-        if task.mount == "wall":
-            return InitialPose(T_world_b, T_world_support, T_world_a, rest_index)
-        cb, rb = _footprint_radius(pair.b.mesh, T_world_b)
-        ca, ra = _footprint_radius(pair.a.mesh, T_world_a)
-        if rest.stand is not None:
-            cs, rs = _footprint_radius(rest.stand.mesh, T_world_support)
-            if np.linalg.norm(cs - cb) < rs + rb + 0.03:
-                continue
-        if np.linalg.norm(ca - cb) >= ra + rb + 0.03:
-            return InitialPose(T_world_b, T_world_support, T_world_a, rest_index)
-    raise ConfigError(f"task {task.name!r}: no non-overlapping initial pose in {MAX_PLACEMENT_TRIES} tries; widen [initial_pose]")
 
 
 # ----------------------------------------------------------------------------- building
@@ -252,7 +200,7 @@ def build_scene(task: TaskSpec, pair: ObjectPair, rng: np.random.Generator, sett
 
 
 def build_trial_scene(task: TaskSpec, shape_seed: int, rng: np.random.Generator) -> Scene:
-    pair = generate_pair(task.name, task.generator, shape_seed, task.shape_ranges)
+    pair = task.make_pair(shape_seed)
     return build_scene(task, pair, rng)
 
 

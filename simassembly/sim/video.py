@@ -1,6 +1,6 @@
 """Offline trial videos: offscreen MuJoCo renders of a scene camera (+ a wrist view) written to mp4.
 
-A :class:`TrialVideo` is an ``on_tick`` callback for :func:`simassembly.trial.run_trial`:
+A :class:`TrialVideo` is an ``on_tick`` callback for :func:`simassembly.eval.trial.run_trial`:
 it renders whenever the simulated time since the first control tick reaches the
 next frame time ``i / fps`` (so with 10 ms ticks and 20 fps every 5th tick is
 drawn) and streams frames to ffmpeg. The last ~1 s of frames is held back so

@@ -1,0 +1,104 @@
+"""Pose benchmark on held-out test shapes: RMSE(T), MAE(T), RMSE(R), median geodesic, Chamfer — markdown.
+
+    python -m simassembly.bench_pose --task bread --policy twobytwo [--shapes 20] [--data data/]
+
+Uses ``<data>/<task>_test.npz`` (built here from the task's *test* shape seeds
+when missing: full surface clouds at random poses and camera clouds from a
+trial scene). Prints one table per cloud kind (full, camera) with a row per
+object (A, B) and their mean, plus the policy's median inference time per pair.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SimAssemblyError
+from ..geometry import Symmetry
+from ..policies import make_policy
+from ..tasks import get_task
+from .datasets import build_dataset, check_digest, dataset_path, load_dataset
+from .metrics import pose_errors
+
+
+def _symmetries(data: dict[str, np.ndarray], obj: str) -> list[Symmetry]:
+    out = []
+    for axis, disc, n in zip(data[f"sym_axis_{obj}"], data[f"sym_disc_{obj}"], data[f"sym_n_{obj}"], strict=True):
+        a = None if np.linalg.norm(axis) < 0.5 else np.asarray(axis, float)
+        out.append(Symmetry(continuous_axis=a, discrete=tuple(np.asarray(disc[: int(n)], float))))
+    return out
+
+
+METRICS = ("rmse_t", "mae_t", "rmse_r_deg", "median_geodesic_deg", "chamfer")
+KINDS = {"full": "full surface clouds", "cam": "camera clouds"}
+
+
+def test_data(task_name: str, n_shapes: int, data_dir: Path) -> dict[str, np.ndarray]:
+    """The first ``n_shapes`` test-split shapes of ``<data>/<task>_test.npz`` (built when missing or short)."""
+    task = get_task(task_name)
+    path = dataset_path(data_dir, task.name, "test")
+    data = load_dataset(path) if path.exists() else None
+    if data is not None:
+        try:
+            check_digest(data, task, path)
+        except SimAssemblyError:
+            data = None  # test data is a cache: rebuild it from the current shapes
+    if data is None or len(data["shape_seed"]) < n_shapes:
+        data = build_dataset(task, "test", n_shapes)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path, **data)
+    return {k: v[:n_shapes] if v.ndim else v for k, v in data.items()}
+
+
+def measure(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, checkpoint: str | None = None) -> dict:
+    """Pose errors of a learned policy on test shapes: ``{"full"|"cam": {"a"|"b"|"mean": {metric: value}}}``
+    (metrics :data:`METRICS`, [m], [deg], [m^2]) plus ``latency_ms`` (median, max) and ``shapes``."""
+    task = get_task(task_name)
+    data = test_data(task.name, n_shapes, data_dir)
+    policy = make_policy(policy_name, task=task.name, checkpoint=checkpoint)
+    if policy.uses_ground_truth:
+        raise SimAssemblyError(f"policy {policy_name!r} reads ground truth; the pose benchmark is for learned policies")
+    syms = {o: _symmetries(data, o) for o in ("a", "b")}
+    out: dict = {"shapes": int(len(data["shape_seed"]))}
+    latencies = []
+    for kind in KINDS:
+        preds = {"a": [], "b": []}
+        for i in range(len(data["shape_seed"])):
+            t0 = time.perf_counter()
+            p = policy.predict(data[f"{kind}_cloud_a"][i].astype(np.float64), data[f"{kind}_cloud_b"][i].astype(np.float64))
+            latencies.append(time.perf_counter() - t0)
+            preds["a"].append(p.m_a)
+            preds["b"].append(p.m_b)
+        rows = {}
+        for o in ("a", "b"):
+            e = pose_errors(np.array(preds[o]), data[f"{kind}_m_{o}"], data[f"{kind}_cloud_{o}"].astype(np.float64), syms[o])
+            rows[o] = dict(zip(METRICS, (float(e.rmse_t.mean()), float(e.mae_t.mean()), float(e.rmse_r_deg.mean()),
+                                         float(np.median(e.geodesic_deg)), float(e.chamfer.mean())), strict=True))
+        rows["mean"] = {m: (rows["a"][m] + rows["b"][m]) / 2 for m in METRICS}
+        out[kind] = rows
+    out["latency_ms"] = {"median": 1000 * statistics.median(latencies), "max": 1000 * max(latencies), "n": len(latencies)}
+    return out
+
+
+def format_benchmark(task_name: str, policy_name: str, res: dict) -> str:
+    lines = [f"## Pose benchmark: task {task_name}, policy {policy_name}, {res['shapes']} test shapes", ""]
+    for kind, title in KINDS.items():
+        lines += [f"### {title}", "",
+                  "| object | RMSE(T) [m] | MAE(T) [m] | RMSE(R) [deg] | median geodesic [deg] | Chamfer [m^2] |",
+                  "|---|---|---|---|---|---|"]
+        for o, label in (("a", "A"), ("b", "B"), ("mean", "mean")):
+            r = res[kind][o]
+            lines.append(f"| {label} | {r['rmse_t']:.4f} | {r['mae_t']:.4f} | {r['rmse_r_deg']:.2f} | "
+                         f"{r['median_geodesic_deg']:.2f} | {r['chamfer']:.2e} |")
+        lines.append("")
+    lat = res["latency_ms"]
+    lines.append(f"inference: median {lat['median']:.0f} ms per pair (max {lat['max']:.0f} ms), {lat['n']} pairs")
+    return "\n".join(lines)
+
+
+def benchmark(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, checkpoint: str | None = None) -> str:
+    """The markdown tables of :func:`measure`."""
+    return format_benchmark(get_task(task_name).name, policy_name, measure(task_name, policy_name, n_shapes, data_dir, checkpoint))

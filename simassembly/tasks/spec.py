@@ -1,0 +1,86 @@
+"""A task as frozen dataclasses: what ``tasks/<name>.toml`` declares, in SI units (metres, radians, seconds)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..families import ObjectPair, generate_pair
+
+MOUNTS = ("table", "wall")
+
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class InitialPoseSpec:
+    """Ranges of a trial's random initial pose (world frame, [m] and [rad]).
+
+    Table mount: B at (b_x, b_y) with yaw b_yaw. Wall mount: the wall plane is
+    x = wall_x, B at (b_y, b_z) on it, turned by b_roll about the wall normal.
+    A's support (table or stand) at (a_x, a_y) with yaw a_yaw.
+    """
+
+    b_x: Range = (0.5, 0.6)
+    b_y: Range = (-0.3, -0.12)
+    b_z: Range = (0.0, 0.0)
+    b_yaw: Range = (0.0, 0.0)
+    b_roll: Range = (0.0, 0.0)
+    wall_x: float = 0.72
+    a_x: Range = (0.38, 0.52)
+    a_y: Range = (0.1, 0.28)
+    a_yaw: Range = (0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class SuccessSpec:
+    """Success tolerances: A's pose relative to B against assembled (modulo A's symmetry), the settling
+    time, and ``criteria``, the family's own thresholds (an instance of its ``Criteria`` dataclass)."""
+
+    max_translation: float  # [m]
+    max_rotation: float  # [rad]
+    settle_time: float  # [s] of settling after release before the check
+    criteria: Any
+
+
+@dataclass(frozen=True)
+class PhysicsSpec:
+    """Per-task solver settings on top of the robot model's options."""
+
+    noslip_iterations: int = 0  # > 0 stops held/inserted parts from creeping (costs step time)
+
+
+@dataclass(frozen=True)
+class InsertionSpec:
+    """How A goes in. ``search_radius`` 0: the planned straight line, stiff. > 0: a compliant, guarded
+    insertion that, when A meets B's face short of the estimated seat, spirals in the plane normal to
+    the insertion axis (pitch ``search_pitch``, out to ``search_radius``, [m]) pressing lightly until A
+    drops in: the peg-in-hole search a real arm runs when the holes are tighter than its pose estimate."""
+
+    search_radius: float = 0.0  # [m]
+    search_pitch: float = 0.001  # [m]
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One task: a family, its shape ranges, the shape split, initial poses, success, physics, insertion."""
+
+    name: str
+    description: str
+    family: str
+    mount: str
+    shape_ranges: Mapping[str, Range]
+    train_seeds: range
+    test_seeds: range
+    success: SuccessSpec
+    initial_pose: InitialPoseSpec = field(default_factory=InitialPoseSpec)
+    physics: PhysicsSpec = field(default_factory=PhysicsSpec)
+    insertion: InsertionSpec = field(default_factory=InsertionSpec)
+    path: Path | None = None
+    sha256: str | None = None  # of the file's bytes as read: a resumed run checks it has not changed
+
+    def make_pair(self, shape_seed: int) -> ObjectPair:
+        """The pair of this task's family for ``shape_seed``, its shape drawn from ``shape_ranges``."""
+        return generate_pair(self.family, shape_seed, self.shape_ranges, task=self.name)
