@@ -1,7 +1,8 @@
 """Every policy through the robot trials and the pose benchmark: the paper's two comparison tables.
 
     python -m simassembly.compare --tasks cup,flower,bread,plug --trials 10
-        [--policies all] [--seed 0] [--shapes 20] [--out results/compare] [--workers 2] [--recompute robot,pose]
+        [--policies all|SPEC,LABEL=SPEC,...] [--policy-opt LABEL:KEY=VALUE ...]
+        [--seed 0] [--shapes 20] [--out results/compare] [--workers 2] [--recompute robot,pose]
 
 Writes into ``--out``:
 
@@ -13,11 +14,15 @@ Writes into ``--out``:
 * ``results.md``: both tables with the command, the commit and the training budgets of the checkpoints.
 
 "Every available policy": the oracle (upper reference) and each learned policy whose checkpoints exist
-for all the tasks (``python -m simassembly.train_baselines`` trains the comparison set). Results are
-cached per (policy, task) under ``--out/cache/`` keyed by the settings, the checkpoint's SHA-256 and
-the task file's digest, and reused unless ``--recompute`` names them (code changes outside those keys
-need ``--recompute``). Robot results are written after every trial, so an interrupted run keeps what
-finished and the next run only does the missing seeds.
+for all the tasks (``python -m simassembly.train_baselines`` trains the comparison set). Any policy spec
+``run --policy`` takes may be listed instead (a plugin, ``package.module:Factory``, ``remote://HOST:PORT``),
+as ``LABEL=SPEC`` to name its row (a spec holding ``:`` needs a label); ``--policy-opt LABEL:KEY=VALUE``
+gives a policy its options. Results are cached per (policy, task) under ``--out/cache/`` keyed by the
+spec, its options, the model's fingerprint (a checkpoint's SHA-256, a server's report) and the task
+file's digest, and reused unless ``--recompute`` names them (code changes outside those keys need
+``--recompute``); a policy with no fingerprint is never cached, nor is a trial the policy failed
+(``policy_error``), which also stops the run. Robot results are written after every trial, so an
+interrupted run keeps what finished and the next run only does the missing seeds.
 """
 
 from __future__ import annotations
@@ -27,15 +32,18 @@ import csv
 import functools
 import hashlib
 import json
+import re
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import ConfigError, SimAssemblyError
-from .eval.results import success_lower_bound, task_file_digest, write_json_atomic
+from .errors import ConfigError, PolicyError, SimAssemblyError
+from .eval.results import INFRASTRUCTURE_FAILURES, success_lower_bound, task_file_digest, write_json_atomic
 from .eval.runner import MAX_WORKERS, TrialJob, execute_jobs
 from .eval.trial import TrialResult
+from .policies import PolicyOptions, check_policy_spec, make_policy, parse_policy_options
 from .tasks import get_task
 
 DEFAULT_OUT = Path("results/compare")
@@ -53,37 +61,87 @@ def learned_names() -> tuple[str, ...]:
     return LEARNED_NAMES
 
 
-def checkpoint_file(policy: str, task: str) -> Path | None:
-    """The checkpoint a learned policy uses for ``task`` (None for the oracle)."""
-    if policy not in learned_names():
+@dataclass(frozen=True)
+class Entry:
+    """One row of the comparison: its label, its policy spec and options."""
+
+    label: str
+    spec: str
+    options: PolicyOptions = ()
+
+
+def checkpoint_file(entry: Entry, task: str) -> Path | None:
+    """The checkpoint a built-in learned policy uses for ``task`` (None for any other policy)."""
+    if entry.spec not in learned_names():
         return None
+    given = dict(entry.options).get("checkpoint")
+    if given:
+        return Path(given)
     from .policies.learned import checkpoint_dir
 
-    return checkpoint_dir(policy) / f"{task}.pt"
+    return checkpoint_dir(entry.spec) / f"{task}.pt"
 
 
-def available_policies(tasks: list[str]) -> list[str]:
+def available_policies(tasks: list[str]) -> list[Entry]:
     """The oracle and every learned policy with a checkpoint for each task, in the registry's order."""
-    out = list(REFERENCE_POLICIES)
+    out = [Entry(n, n) for n in REFERENCE_POLICIES]
     for name in learned_names():
-        if all(checkpoint_file(name, t).exists() for t in tasks):
-            out.append(name)
+        if all(checkpoint_file(Entry(name, name), t).exists() for t in tasks):
+            out.append(Entry(name, name))
     return out
 
 
-def choose_policies(text: str, tasks: list[str]) -> list[str]:
+_LABEL = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")  # a row name that is also a safe cache file name
+
+
+def choose_policies(text: str, tasks: list[str], option_args: list[str] | None = None) -> list[Entry]:
+    """``--policies`` (``all`` or ``SPEC``/``LABEL=SPEC`` items) and ``--policy-opt LABEL:KEY=VALUE`` -> entries."""
     if text == "all":
-        return available_policies(tasks)
-    names = [x.strip() for x in text.split(",") if x.strip()]
-    valid = (*REFERENCE_POLICIES, *learned_names())
-    for n in names:
-        if n not in valid:
-            raise ConfigError(f"--policies: unknown policy {n!r}; valid: all, {', '.join(valid)}")
-        missing = [str(checkpoint_file(n, t)) for t in tasks if n in learned_names() and not checkpoint_file(n, t).exists()]
+        entries = available_policies(tasks)
+    else:
+        entries = []
+        for item in (x.strip() for x in text.split(",") if x.strip()):
+            label, sep, spec = item.partition("=")
+            label, spec = (label, spec) if sep else (item, item)
+            if not _LABEL.match(label):
+                raise ConfigError(f"--policies {item!r}: label {label!r} must be letters, digits, '_.+-' "
+                                  "(give LABEL=SPEC for a spec with ':' or '/')")
+            try:
+                check_policy_spec(spec, where="--policies")
+            except ConfigError as exc:
+                raise ConfigError(f"--policies: {exc}") from None
+            entries.append(Entry(label, spec))
+    labels = [e.label for e in entries]
+    if len(set(labels)) != len(labels):
+        raise ConfigError(f"--policies: a label appears twice in {', '.join(labels)}")
+    per: dict[str, list[str]] = {}
+    for text_opt in option_args or []:
+        label, sep, kv = text_opt.partition(":")
+        if not sep or label not in labels:
+            raise ConfigError(f"--policy-opt {text_opt!r}: expected LABEL:KEY=VALUE with LABEL one of: {', '.join(labels)}")
+        per.setdefault(label, []).append(kv)
+    entries = [Entry(e.label, e.spec, parse_policy_options(per.get(e.label, []))) for e in entries]
+    for e in entries:
+        missing = [str(checkpoint_file(e, t)) for t in tasks if checkpoint_file(e, t) is not None and not checkpoint_file(e, t).exists()]
         if missing:
-            raise ConfigError(f"--policies {n}: no checkpoint {', '.join(missing)}; "
-                              f"train it with: python -m simassembly.train_baselines --policies {n}")
-    return names
+            raise ConfigError(f"--policies {e.label}: no checkpoint {', '.join(missing)}; "
+                              f"train it with: python -m simassembly.train_baselines --policies {e.spec}")
+    return entries
+
+
+def fingerprint(entry: Entry, task: str) -> str | None:
+    """What identifies the model behind ``entry`` on ``task``: a built-in checkpoint's SHA-256 (read once), else
+    what the policy reports (it is built once here, which also checks spec and options before any trial)."""
+    ckpt = checkpoint_file(entry, task)
+    if ckpt is not None:
+        return _sha256(ckpt)
+    if entry.spec in REFERENCE_POLICIES:
+        return "builtin:" + entry.spec
+    policy = make_policy(entry.spec, task=task, options=entry.options)
+    try:
+        return policy.fingerprint
+    finally:
+        policy.close()
 
 
 def _sha256(path: Path | None) -> str | None:
@@ -99,14 +157,14 @@ def _file_sha256(path: str, mtime_ns: int, size: int) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def training_budget(policy: str, task: str) -> str:
-    """'<steps> steps, <min> min' from a learned checkpoint's info ('' for the oracle)."""
-    p = checkpoint_file(policy, task)
+def training_budget(entry: Entry, task: str) -> str:
+    """'<steps> steps, <min> min' from a learned checkpoint's info ('' for any other policy)."""
+    p = checkpoint_file(entry, task)
     if p is None:
         return ""
     import torch
 
-    info = torch.load(p, map_location="cpu", weights_only=False).get("info", {})
+    info = torch.load(p, map_location="cpu", weights_only=True).get("info", {})
     steps, minutes = info.get("steps", 0), info.get("train_minutes", float("nan"))
     if info.get("init"):  # fine-tuned: count the training it started from too
         return (f"{steps + info.get('prior_steps', 0)} steps, {minutes + info.get('prior_minutes', 0.0):.1f} min "
@@ -138,32 +196,39 @@ class Cache:
         write_json_atomic(p, {"key": key, **data})
 
 
-def robot_key(policy: str, task: str) -> dict:
+def robot_key(entry: Entry, task: str, model: str | None) -> dict:
     # the seeds are not in the key: an entry holds whichever seeds finished, the run adds the missing ones
-    return {"policy": policy, "task": task, "split": "test", "checkpoint_sha256": _sha256(checkpoint_file(policy, task)),
-            "task_sha256": task_file_digest(get_task(task))}
+    return {"policy": entry.spec, "options": [list(kv) for kv in entry.options], "task": task, "split": "test",
+            "model_fingerprint": model, "task_sha256": task_file_digest(get_task(task))}
 
 
-def pose_key(policy: str, task: str, shapes: int) -> dict:
-    return {"policy": policy, "task": task, "shapes": shapes, "checkpoint_sha256": _sha256(checkpoint_file(policy, task))}
+def pose_key(entry: Entry, task: str, shapes: int, model: str | None) -> dict:
+    return {"policy": entry.spec, "options": [list(kv) for kv in entry.options], "task": task, "shapes": shapes,
+            "model_fingerprint": model}
 
 
 # ------------------------------------------------------------------------------------------- running
-def run_robot(policies: list[str], tasks: list[str], seed: int, trials: int, workers: int, cache: Cache,
+def run_robot(policies: list[Entry], tasks: list[str], seed: int, trials: int, workers: int, cache: Cache,
               recompute: bool, progress: bool = True) -> tuple[dict[tuple[str, str], list[TrialResult]], int]:
     """Trials at seeds ``seed..seed+trials-1`` for every (policy, task), reusing cached trials;
-    also returns how many trials this call ran."""
+    also returns how many trials this call ran. Raises :class:`PolicyError` when a policy fails a trial
+    (nothing of it is cached; the trials that finished are)."""
     seeds = range(seed, seed + trials)
     done: dict[tuple[str, str], dict[int, TrialResult]] = {}
-    keys = {}
-    jobs = []
-    for pol in policies:
+    keys: dict[tuple[str, str], dict | None] = {}
+    jobs, owner = [], {}
+    for e in policies:
         for t in tasks:
-            keys[pol, t] = robot_key(pol, t)
-            entry = None if recompute else cache.load("robot", pol, t, keys[pol, t])
+            model = fingerprint(e, t)
+            keys[e.label, t] = robot_key(e, t, model) if model else None  # no identity, no cache
+            entry = None if recompute or keys[e.label, t] is None else cache.load("robot", e.label, t, keys[e.label, t])
             have = {r["seed"]: TrialResult(**r) for r in (entry or {}).get("trials", [])}
-            done[pol, t] = have
-            jobs += [TrialJob(get_task(t), pol, s, "test") for s in seeds if s not in have]
+            done[e.label, t] = have
+            for s in seeds:
+                if s not in have:
+                    job = TrialJob(get_task(t), e.spec, s, "test", e.options)
+                    jobs.append(job)
+                    owner[job] = e.label
     bar = None
     if progress and jobs:
         from tqdm import tqdm
@@ -171,10 +236,13 @@ def run_robot(policies: list[str], tasks: list[str], seed: int, trials: int, wor
         bar = tqdm(total=len(jobs), desc="robot trials", unit="trial", file=sys.stderr)
 
     def record(job: TrialJob, r: TrialResult) -> None:
-        have = done[job.policy, job.task.name]
+        label, task = owner[job], job.task.name
+        if r.failure in INFRASTRUCTURE_FAILURES:  # not a result: never cached, and the comparison would be wrong
+            raise PolicyError(f"{label} on {task}, seed {r.seed}: {r.failure}: {r.detail}")
+        have = done[label, task]
         have[r.seed] = r
-        cache.store("robot", job.policy, job.task.name, keys[job.policy, job.task.name],
-                    trials=[x.to_json() for _, x in sorted(have.items())])
+        if keys[label, task] is not None:
+            cache.store("robot", label, task, keys[label, task], trials=[x.to_json() for _, x in sorted(have.items())])
         if bar is not None:
             bar.update(1)
 
@@ -187,25 +255,27 @@ def run_robot(policies: list[str], tasks: list[str], seed: int, trials: int, wor
     return {k: [v[s] for s in seeds] for k, v in done.items()}, len(jobs)
 
 
-def run_pose(policies: list[str], tasks: list[str], shapes: int, data_dir: Path, cache: Cache,
+def run_pose(policies: list[Entry], tasks: list[str], shapes: int, data_dir: Path, cache: Cache,
              recompute: bool) -> tuple[dict[tuple[str, str], dict], int]:
-    """The pose benchmark of every learned policy on every task (the oracle has no pose row);
-    also returns how many benchmarks this call ran."""
+    """The pose benchmark of every policy that predicts from clouds on every task (the oracles have no
+    pose row); also returns how many benchmarks this call ran."""
     from .eval.pose_benchmark import measure
 
     out, ran = {}, 0
-    for pol in policies:
-        if pol not in learned_names():
+    for e in policies:
+        if e.spec in REFERENCE_POLICIES or e.spec == "noisy-oracle":
             continue
         for t in tasks:
-            key = pose_key(pol, t, shapes)
-            entry = None if recompute else cache.load("pose", pol, t, key)
+            model = fingerprint(e, t)
+            key = pose_key(e, t, shapes, model) if model else None
+            entry = None if recompute or key is None else cache.load("pose", e.label, t, key)
             if entry is None:
-                print(f"pose benchmark: {pol} on {t}", file=sys.stderr)
-                entry = {"result": measure(t, pol, shapes, data_dir)}
-                cache.store("pose", pol, t, key, **entry)
+                print(f"pose benchmark: {e.label} on {t}", file=sys.stderr)
+                entry = {"result": measure(t, e.spec, shapes, data_dir, options=e.options)}
+                if key is not None:
+                    cache.store("pose", e.label, t, key, **entry)
                 ran += 1
-            out[pol, t] = entry["result"]
+            out[e.label, t] = entry["result"]
     return out, ran
 
 
@@ -378,7 +448,9 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--tasks", default="cup,flower,bread,plug")
     p.add_argument("--trials", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--policies", default="all", help="all (every available policy) or a comma-separated list")
+    p.add_argument("--policies", default="all", help="all (every available policy) or a comma-separated list of SPEC "
+                   "or LABEL=SPEC")
+    p.add_argument("--policy-opt", action="append", default=[], metavar="LABEL:KEY=VALUE", help="a policy's option (repeatable)")
     p.add_argument("--shapes", type=int, default=20, help="test shapes in the pose benchmark [20]")
     p.add_argument("--data", type=Path, default=Path("data"))
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
@@ -403,12 +475,16 @@ def main(argv: list[str] | None = None) -> int:
         bad = recompute - set(RECOMPUTE_CHOICES)
         if bad:
             raise ConfigError(f"--recompute {','.join(sorted(bad))}: valid: {', '.join(RECOMPUTE_CHOICES)}")
-        policies = choose_policies(a.policies, tasks)
+        entries = choose_policies(a.policies, tasks, a.policy_opt)
         cache = Cache(a.out / "cache")
         t0 = time.perf_counter()
-        robot, robot_ran = run_robot(policies, tasks, a.seed, a.trials, a.workers, cache, recompute & {"robot", "all"} != set())
-        pose, pose_ran = ({}, 0) if a.no_pose else run_pose(policies, tasks, a.shapes, a.data, cache,
+        robot, robot_ran = run_robot(entries, tasks, a.seed, a.trials, a.workers, cache, recompute & {"robot", "all"} != set())
+        pose, pose_ran = ({}, 0) if a.no_pose else run_pose(entries, tasks, a.shapes, a.data, cache,
                                                            recompute & {"pose", "all"} != set())
+    except PolicyError as exc:
+        print(f"error: a policy failed, so no table was written ({exc}); the finished trials are cached, "
+              "rerun the same command to go on", file=sys.stderr)
+        return 1
     except SimAssemblyError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -417,7 +493,10 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     from .policies.learned import LEARNED
 
-    desc = {"oracle": "(true poses: the pipeline's ceiling)", **{k: f"({v.description})" for k, v in LEARNED.items()}}
+    policies = [e.label for e in entries]
+    desc = {"oracle": "(true poses: the pipeline's ceiling)", **{k: f"({v.description})" for k, v in LEARNED.items()},
+            **{e.label: f"(`{e.spec}`{', ' + ', '.join(f'{k}={v}' for k, v in e.options) if e.options else ''})"
+               for e in entries if e.label != e.spec or e.options}}
     a.out.mkdir(parents=True, exist_ok=True)
     rrows = robot_rows(robot, policies, tasks)
     prow = pose_rows(pose, policies, tasks)
@@ -428,8 +507,8 @@ def main(argv: list[str] | None = None) -> int:
     write_csv(a.out / "robot.csv", rrows)
     write_csv(a.out / "pose.csv", prow)
     bar_chart(a.out / "success.png", rrows, tasks, a.trials)
-    budgets = [f"| {pol} | " + " | ".join(training_budget(pol, t) for t in tasks) + " |"
-               for pol in policies if pol in learned_names()]
+    budgets = [f"| {e.label} | " + " | ".join(training_budget(e, t) for t in tasks) + " |"
+               for e in entries if e.spec in learned_names()]
     text = f"""# Policy comparison: robot trials and pose benchmark
 
 Command: `{cmd}`

@@ -1,22 +1,10 @@
-"""Pose-learning data: pairs from a task's shape seeds, as full surface clouds and as the cameras see them.
+"""Build pose-learning data for a task: the command line of :mod:`simassembly.eval.datasets`.
 
     python -m simassembly.dataset --task bread --split train --shapes 200 [--out data/]
 
-For each shape seed (train split by default; never test shapes for training):
-
-* *full* clouds: ``n_points`` sampled evenly over each part's surface in the
-  canonical assembled frame, then moved by a uniformly random rotation and a
-  random offset — the paper's 1024 x 3 inputs;
-* *camera* clouds: the pair placed in a trial scene at a random initial pose
-  (drawn like a trial's) and scanned with the scene's depth cameras
-  (:mod:`simassembly.sim.perception`), the arm at home — what a policy sees at test.
-
-Each sample stores the world-frame clouds and the ground truth ``M_X =
-T_canonical_observed`` (4x4) per object, plus its symmetry (continuous axis or
-zeros, and up to 8 discrete rotations). Written to ``<out>/<task>_<split>.npz``;
-training reads these files. Rotations are applied here once; training adds
-fresh random rotations on top (free for the equivariant net, needed by the
-non-equivariant ablations).
+Full surface clouds at random poses and camera clouds from trial scenes, with ground-truth ``M_X``
+and symmetries, written to ``<out>/<task>_<split>.npz`` (train shapes only for training; the format
+is documented in the library module).
 """
 
 from __future__ import annotations
@@ -28,34 +16,54 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import SimAssemblyError
+from .errors import ConfigError, SimAssemblyError, UnknownNameError
 from .eval.datasets import DEFAULT_DIR, build_dataset, dataset_path
+from .outputs import check_output_dir, check_output_file
+from .sim.renderer import check_gl_env, check_renderer
 from .tasks import get_task
+
+SPLITS = ("train", "test")
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m simassembly.dataset", description="Write a pose-learning dataset (npz).")
     p.add_argument("--task", required=True)
-    p.add_argument("--split", default="train")
+    p.add_argument("--split", default="train", help=f"shape seeds to use, one of {', '.join(SPLITS)} [train]")
     p.add_argument("--shapes", type=int, default=200, help="number of shape seeds (from the split's start)")
-    p.add_argument("--points", type=int, default=1024)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, default=DEFAULT_DIR)
+    p.add_argument("--points", type=int, default=1024, help="points per cloud, >= 16 [1024]")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random poses, >= 0 [0]")
+    p.add_argument("--out", type=Path, default=DEFAULT_DIR, help="folder of the datasets (may hold others) [data]")
     a = p.parse_args(argv)
     try:
+        # every check before the first shape is generated: a bad flag or folder costs nothing
         if a.shapes < 1 or a.points < 16:
-            raise SimAssemblyError(f"--shapes {a.shapes} / --points {a.points}: need >= 1 shape and >= 16 points")
+            raise ConfigError(f"--shapes {a.shapes} / --points {a.points}: need >= 1 shape and >= 16 points")
+        if a.seed < 0:
+            raise ConfigError(f"--seed {a.seed}: must be an integer >= 0")
+        if a.split not in SPLITS:
+            raise UnknownNameError("split", a.split, SPLITS)
+        check_gl_env()  # a bad MUJOCO_GL value costs nothing to find; the renderer itself is started below
         task = get_task(a.task)
+        n_split = len(task.train_seeds if a.split == "train" else task.test_seeds)
+        if a.shapes > n_split:
+            raise ConfigError(f"--shapes {a.shapes}: the {task.name} {a.split} split has only {n_split} shape seeds")
+        check_output_dir(a.out, "--out", force=True)
+        path = check_output_file(dataset_path(a.out, task.name, a.split), "--out")  # resolved through a symlink
+        check_renderer()  # the camera clouds need the offscreen renderer: fail now, not after the first shape
         t0 = time.perf_counter()
         data = build_dataset(task, a.split, a.shapes, a.points, a.seed)
     except SimAssemblyError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    path = dataset_path(a.out, task.name, a.split)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez_compressed(tmp, **data)
-    tmp.replace(path)
+    tmp = path.with_name(path.stem + ".tmp.npz")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(tmp, **data)
+        tmp.replace(path)
+    except OSError as exc:  # a disk fault after the work: say so, leave no half-written file
+        tmp.unlink(missing_ok=True)
+        print(f"error: cannot write {path}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
     print(f"wrote {path}: {len(data['shape_seed'])} samples in {time.perf_counter() - t0:.0f} s")
     return 0
 

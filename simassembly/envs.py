@@ -6,23 +6,40 @@
 
 Pose level (``<Task>-v0``): one step per trial. ``reset(seed=s)`` builds trial
 ``s`` (as ``python -m simassembly.run`` would) and returns the camera clouds
-``{"cloud_a", "cloud_b"}`` (N,3) [m]. The action is the predicted pose of each
-object as ``[p_a (3) [m], q_a (4, wxyz), p_b (3) [m], q_b (4, wxyz)]``, all in [-1, 1]: the estimated
-body pose ``T_world_X = inv(M_X)`` (quaternions are normalised; a zero
-quaternion means identity). The step plans, executes and checks; reward 1.0 on
-success, else 0.0; the episode ends; ``info`` holds the trial's result.
+``{"cloud_a", "cloud_b"}`` (N,3) [m] with ``{"visible_a", "visible_b"}`` (1 when
+some camera sees the object; a hidden object's cloud is all zeros). The action
+is the predicted pose of each object as ``[p_a (3) [m], q_a (4, wxyz), p_b (3)
+[m], q_b (4, wxyz)]``, all in [-1, 1]: the estimated body pose ``T_world_X =
+inv(M_X)`` (quaternions are normalised; a zero quaternion is refused). The step
+plans, executes, settles and checks exactly as a trial does
+(:func:`simassembly.eval.checks.check_trial`: released, at rest, pose within
+tolerance, the family's predicate); reward 1.0 on success, else 0.0; the episode
+ends; ``info`` holds the trial's result.
 
 Joint level (``<Task>Joint-v0``): action ``[q_target (6) [rad], gripper (1) in
 [0, 1] = open..closed]`` held for ``control_period`` [s]; observation
-``{"qpos", "qvel", "gripper_gap", "cloud_a", "cloud_b"}`` (clouds rescanned at
-each step, smaller renders), plus ``image`` (H,W,3) uint8 from ``cam_left``
-with ``images=True``. Reward 1.0 and termination once A sits assembled in B
-(pose tolerance and task predicate, :func:`simassembly.eval.checks.check_assembly`);
-truncated after ``max_steps``.
+``{"qpos", "qvel", "gripper_gap", "cloud_a", "cloud_b", "visible_a", "visible_b"}``
+(clouds rescanned at each step, smaller renders; an object the arm hides from
+every camera keeps its last seen cloud, zeros before it was ever seen, and its
+``visible_*`` flag is 0), plus ``image`` (H,W,3) uint8 from ``cam_left`` with
+``images=True``. Success is the suite's own: :func:`check_trial` (pads open wider
+than A's widest grasp and clear of A, A at rest, pose and predicate) passing at
+the end of every step for the task's ``settle_s`` of simulated time. Reward 1.0
+and termination then; truncated after ``max_steps`` (also registered as
+``max_episode_steps``, so the standard ``TimeLimit`` wrapper applies).
+
+``reward="dense"`` (both levels) adds a shaped reward: 1.0 on success, else
+``-(min(t_err / 0.1 m, 1) + min(r_err / pi, 1)) / 2`` in [-1, 0] from A's error
+relative to B. Bad input never reaches MuJoCo: a constructor argument out of range
+is a :class:`~simassembly.errors.ConfigError`, a malformed action (shape, dtype,
+NaN/Inf, out of the action space's bounds, zero quaternion) an
+:class:`~simassembly.errors.ActionError` (a ``ValueError``) that leaves the
+episode as it was.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -30,10 +47,10 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from .control.executor import Executor
-from .errors import SimAssemblyError
-from .eval.checks import check_assembly
-from .eval.trial import execute_prediction, setup_trial
+from .control.executor import Executor, ExecutorConfig
+from .errors import ActionError, ConfigError, InfrastructureError, SimAssemblyError, UnknownNameError
+from .eval.checks import check_trial
+from .eval.trial import SPLITS, execute_prediction, setup_trial
 from .geometry import make_pose, quat_wxyz_to_matrix
 from .policies.base import PosePrediction
 from .seeding import scan_rng
@@ -42,36 +59,141 @@ from .sim.perception import CameraConfig, Scanner
 from .tasks import get_task, task_names
 
 MAX_SEED = 2**31 - 1
+REWARDS = ("sparse", "dense")
+RENDER_MODES = ("rgb_array",)
+JOINT_MAX_STEPS = 300  # default episode length of the joint level (also its registered max_episode_steps)
+MIN_QUAT_NORM = 1e-6
+POSE_ACTION_NAMES = tuple(f"{v}_{o}.{c}" for o in "ab" for v, cs in (("p", "xyz"), ("q", "wxyz")) for c in cs)
+JOINT_ACTION_NAMES = tuple(f"q_target[{i}]" for i in range(6)) + ("gripper",)
 
 
 def _cloud_space(n: int) -> spaces.Box:
     return spaces.Box(low=-10.0, high=10.0, shape=(n, 3), dtype=np.float32)
 
 
+# ------------------------------------------------------------------ validation
+def _positive_int(name: str, v: object) -> int:
+    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+        raise ConfigError(f"{name}={v!r}: must be an integer >= 1")
+    return int(v)
+
+
+def _positive_float(name: str, v: object) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating) \
+            or not math.isfinite(float(v)) or float(v) <= 0:
+        raise ConfigError(f"{name}={v!r}: must be a finite number > 0")
+    return float(v)
+
+
+def _common_args(split: str, render_mode: str | None, reward: str) -> None:
+    if split not in SPLITS:
+        raise UnknownNameError("split", split, SPLITS)
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise UnknownNameError("render_mode", render_mode, RENDER_MODES)
+    if reward not in REWARDS:
+        raise UnknownNameError("reward", reward, REWARDS)
+
+
+def validate_action(action: Any, space: spaces.Box, names: tuple[str, ...]) -> np.ndarray:
+    """``action`` as a float64 array of the space's shape, finite and within its bounds, else an ActionError
+    that names the first bad component (``names``) and its valid range."""
+    try:
+        raw = np.asarray(action)
+        if raw.dtype.kind == "c":  # numpy would drop the imaginary part with only a warning
+            raise ActionError(f"action has complex dtype {raw.dtype}; expected real numbers")
+        a = np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, ActionError):
+            raise
+        raise ActionError(f"action {action!r:.80} cannot be read as numbers ({exc}); expected {space.shape[0]} "
+                          f"floats: {', '.join(names)}") from None
+    if a.shape != space.shape:
+        raise ActionError(f"action has shape {a.shape}; expected {space.shape}: {', '.join(names)}")
+    bad = np.flatnonzero(~np.isfinite(a))
+    if len(bad):
+        i = int(bad[0])
+        raise ActionError(f"action[{i}] ({names[i]}) = {a[i]}: not finite; every component must be a finite number")
+    low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+    out = np.flatnonzero((a < low) | (a > high))
+    if len(out):
+        i = int(out[0])
+        raise ActionError(f"action[{i}] ({names[i]}) = {a[i]:.6g}: outside the action space's bounds "
+                          f"[{low[i]:.6g}, {high[i]:.6g}]")
+    return a
+
+
 def action_to_prediction(action: np.ndarray) -> PosePrediction:
-    """Flat pose action -> PosePrediction (``M_X = inv(T_world_X)``)."""
-    a = np.asarray(action, dtype=np.float64).reshape(14)
+    """Flat pose action (14,) -> PosePrediction (``M_X = inv(T_world_X)``); ActionError for a bad one."""
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ActionError(f"pose action cannot be read as numbers: {exc}") from None
+    if a.shape != (14,):
+        raise ActionError(f"pose action has shape {a.shape}; expected (14,): {', '.join(POSE_ACTION_NAMES)}")
+    if not np.isfinite(a).all():
+        i = int(np.flatnonzero(~np.isfinite(a))[0])
+        raise ActionError(f"pose action[{i}] ({POSE_ACTION_NAMES[i]}) = {a[i]}: not finite")
     poses = []
-    for off in (0, 7):
+    for off, obj in ((0, "a"), (7, "b")):
         q = a[off + 3: off + 7]
-        n = np.linalg.norm(q)
-        R = quat_wxyz_to_matrix(q / n) if n > 1e-9 else np.eye(3)
-        poses.append(make_pose(R, a[off: off + 3]))
+        n = float(np.linalg.norm(q))
+        if n < MIN_QUAT_NORM:  # no rotation can be read from it: refuse rather than guess identity
+            raise ActionError(f"quaternion q_{obj} = {q.tolist()} has norm {n:.3g}; a pose needs a non-zero "
+                              "quaternion (w, x, y, z), which is then normalised")
+        poses.append(make_pose(quat_wxyz_to_matrix(q / n), a[off: off + 3]))
     inv = [np.linalg.inv(T) for T in poses]
     return PosePrediction(m_a=inv[0], m_b=inv[1])
+
+
+def shaped_reward(t_err: float, r_err: float, success: bool) -> float:
+    """The dense reward: 1.0 on success, else -(min(t_err / 0.1 m, 1) + min(r_err / pi, 1)) / 2 in [-1, 0]."""
+    if success:
+        return 1.0
+    if not (math.isfinite(t_err) and math.isfinite(r_err)):
+        return -1.0
+    return -0.5 * (min(t_err / 0.1, 1.0) + min(r_err / math.pi, 1.0))
+
+
+class _Clouds:
+    """Camera clouds with a visibility flag per object: a hidden object keeps its last seen cloud (zeros before)."""
+
+    def __init__(self, n_points: int):
+        self.last = [np.zeros((n_points, 3), np.float32), np.zeros((n_points, 3), np.float32)]
+
+    def observe(self, scanner: Scanner, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        out = {}
+        for i, (key, cloud) in enumerate(zip("ab", scanner.scan_visible(rng), strict=True)):
+            if cloud is not None:
+                self.last[i] = np.clip(cloud, -10, 10).astype(np.float32)
+            out[f"cloud_{key}"] = self.last[i].copy()
+            out[f"visible_{key}"] = np.int64(cloud is not None)
+        return out
+
+
+def _new_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
+    try:
+        return mujoco.Renderer(model, height, width)
+    except Exception as exc:  # no OpenGL context: the machine's fault, not the agent's
+        raise InfrastructureError(f"the offscreen renderer cannot start ({type(exc).__name__}: {exc}); "
+                                  "check MUJOCO_GL (egl, osmesa or glfw)") from exc
 
 
 class PoseAssemblyEnv(gym.Env):
     """One trial per episode; the agent acts once with its pose estimates."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}
 
-    def __init__(self, task: str, n_points: int = 1024, split: str = "test", render_mode: str | None = None):
+    def __init__(self, task: str, n_points: int = 1024, split: str = "test", render_mode: str | None = None,
+                 reward: str = "sparse"):
+        n_points = _positive_int("n_points", n_points)
+        _common_args(split, render_mode, reward)
         self.task = get_task(task)
         self.split = split
+        self.reward_kind = reward
         self.cam_cfg = CameraConfig(n_points=n_points)
         self.render_mode = render_mode
-        self.observation_space = spaces.Dict({"cloud_a": _cloud_space(n_points), "cloud_b": _cloud_space(n_points)})
+        self.observation_space = spaces.Dict({"cloud_a": _cloud_space(n_points), "cloud_b": _cloud_space(n_points),
+                                              "visible_a": spaces.Discrete(2), "visible_b": spaces.Discrete(2)})
         # positions [m] within 1 m of the robot base, quaternion components: one symmetric [-1, 1] box
         self.action_space = spaces.Box(low=-1.0, high=1.0, shape=(14,), dtype=np.float32)
         self._setup = None
@@ -80,32 +202,43 @@ class PoseAssemblyEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         trial_seed = int(seed) if seed is not None else int(self.np_random.integers(MAX_SEED))
-        self._setup = setup_trial(self.task, trial_seed, self.split)
-        scanner = Scanner(self._setup.scene, self.cam_cfg)
+        self._setup = None  # a reset that fails leaves no half-built episode to step
+        setup = setup_trial(self.task, trial_seed, self.split)
+        scanner = Scanner(setup.scene, self.cam_cfg)
         try:
-            ca, cb = scanner.scan(scan_rng(trial_seed))
+            obs = _Clouds(self.cam_cfg.n_points).observe(scanner, scan_rng(trial_seed))
         finally:
             scanner.close()
-        obs = {"cloud_a": ca.astype(np.float32), "cloud_b": cb.astype(np.float32)}
-        return obs, {"seed": trial_seed, "shape_seed": self._setup.shape_seed}
+        self._setup = setup
+        return obs, {"seed": trial_seed, "shape_seed": setup.shape_seed}
 
     def step(self, action):
         if self._setup is None:
             raise SimAssemblyError("call reset() before step()")
+        # a bad action raises here and leaves the episode as it was
+        pred = action_to_prediction(validate_action(action, self.action_space, POSE_ACTION_NAMES))
         setup, self._setup = self._setup, None
-        result = execute_prediction(setup, "gym", action_to_prediction(action))
+        result = execute_prediction(setup, "gym", pred)
         self._last_scene = setup.scene
-        obs = {k: np.zeros(v.shape, np.float32) for k, v in self.observation_space.spaces.items()}
+        obs = {"cloud_a": np.zeros(self.observation_space["cloud_a"].shape, np.float32),
+               "cloud_b": np.zeros(self.observation_space["cloud_b"].shape, np.float32),
+               "visible_a": np.int64(0), "visible_b": np.int64(0)}
         info = result.to_json()
         info.pop("timings")  # wall-clock times: the rest of the result is deterministic
-        return obs, float(result.success), True, False, {"result": info}
+        if self.reward_kind == "dense":
+            reward = shaped_reward(result.t_err_mm / 1000.0, math.radians(result.r_err_deg), result.success)
+        else:
+            reward = float(result.success)
+        return obs, reward, True, False, {"result": info, "is_success": bool(result.success)}
 
     def render(self):
         scene = self._setup.scene if self._setup is not None else getattr(self, "_last_scene", None)
         if scene is None or self.render_mode != "rgb_array":
             return None
         if self._renderer is None or self._renderer.model is not scene.model:
-            self._renderer = mujoco.Renderer(scene.model, 240, 320)
+            if self._renderer is not None:
+                self._renderer.close()
+            self._renderer = _new_renderer(scene.model, 240, 320)
         self._renderer.update_scene(scene.data, camera="cam_left")
         return self._renderer.render()
 
@@ -116,18 +249,27 @@ class PoseAssemblyEnv(gym.Env):
 
 
 class JointAssemblyEnv(gym.Env):
-    """Joint-position control of the arm and gripper; sparse success reward."""
+    """Joint-position control of the arm and gripper; sparse success reward (the suite's full check)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}
 
-    def __init__(self, task: str, n_points: int = 256, control_period: float = 0.1, max_steps: int = 300,
-                 images: bool = False, split: str = "test", render_mode: str | None = None):
+    def __init__(self, task: str, n_points: int = 256, control_period: float = 0.1, max_steps: int = JOINT_MAX_STEPS,
+                 images: bool = False, split: str = "test", render_mode: str | None = None, reward: str = "sparse"):
+        n_points = _positive_int("n_points", n_points)
+        self.control_period = _positive_float("control_period", control_period)
+        control_dt = ExecutorConfig().control_dt
+        if self.control_period < control_dt:
+            raise ConfigError(f"control_period={control_period!r} [s]: must be at least one control tick "
+                              f"({control_dt:g} s); it is rounded to whole ticks")
+        self.max_steps = _positive_int("max_steps", max_steps)
+        if not isinstance(images, bool | np.bool_):
+            raise ConfigError(f"images={images!r}: must be True or False")
+        _common_args(split, render_mode, reward)
         self.task = get_task(task)
         self.split = split
-        self.control_period = float(control_period)
-        self.max_steps = int(max_steps)
-        self.images = images
+        self.images = bool(images)
         self.render_mode = render_mode
+        self.reward_kind = reward
         self.cam_cfg = CameraConfig(width=160, height=120, n_points=n_points, cameras=("cam_left", "cam_right"))
         lim = 2 * np.pi
         self.action_space = spaces.Box(low=np.array([-lim] * 6 + [0.0], np.float32), high=np.array([lim] * 6 + [1.0], np.float32))
@@ -136,8 +278,9 @@ class JointAssemblyEnv(gym.Env):
             "qvel": spaces.Box(-np.inf, np.inf, shape=(6,), dtype=np.float64),
             "gripper_gap": spaces.Box(0.0, 0.2, shape=(1,), dtype=np.float64),
             "cloud_a": _cloud_space(n_points), "cloud_b": _cloud_space(n_points),
+            "visible_a": spaces.Discrete(2), "visible_b": spaces.Discrete(2),
         }
-        if images:
+        if self.images:
             obs["image"] = spaces.Box(0, 255, shape=(240, 320, 3), dtype=np.uint8)
         self.observation_space = spaces.Dict(obs)
         self._setup = None
@@ -147,15 +290,19 @@ class JointAssemblyEnv(gym.Env):
     def _obs(self) -> dict[str, np.ndarray]:
         s = self._setup.scene
         ids = s.robot_ids
-        ca, cb = self._scanner.scan(self._rng_scan)
         out = {
             "qpos": np.clip(s.data.qpos[ids.arm_qpos_adr], -2 * np.pi, 2 * np.pi).astype(np.float64),
             "qvel": s.data.qvel[ids.arm_dof_adr].astype(np.float64),
             "gripper_gap": np.clip([ids.pad_gap(s.model, s.data)], 0.0, 0.2).astype(np.float64),
-            "cloud_a": np.clip(ca, -10, 10).astype(np.float32), "cloud_b": np.clip(cb, -10, 10).astype(np.float32),
+            **self._clouds.observe(self._scanner, self._rng_scan),
         }
         if self.images:
             out["image"] = self._render_image()
+        return out
+
+    def _zero_obs(self) -> dict[str, np.ndarray]:
+        out = {k: np.zeros(v.shape, v.dtype) for k, v in self.observation_space.spaces.items() if isinstance(v, spaces.Box)}
+        out.update(visible_a=np.int64(0), visible_b=np.int64(0))
         return out
 
     def _render_image(self) -> np.ndarray:
@@ -163,7 +310,7 @@ class JointAssemblyEnv(gym.Env):
         if self._renderer is None or self._renderer.model is not s.model:
             if self._renderer is not None:
                 self._renderer.close()
-            self._renderer = mujoco.Renderer(s.model, 240, 320)
+            self._renderer = _new_renderer(s.model, 240, 320)
         self._renderer.update_scene(s.data, camera="cam_left")
         return self._renderer.render().copy()
 
@@ -172,17 +319,24 @@ class JointAssemblyEnv(gym.Env):
         trial_seed = int(seed) if seed is not None else int(self.np_random.integers(MAX_SEED))
         if self._scanner is not None:
             self._scanner.close()
+            self._scanner = None
+        self._setup = None  # a reset that fails leaves no half-built episode to step
         self._setup = setup_trial(self.task, trial_seed, self.split)
         self._scanner = Scanner(self._setup.scene, self.cam_cfg)
         self._rng_scan = scan_rng(trial_seed)
+        self._clouds = _Clouds(self.cam_cfg.n_points)
         self._executor = Executor(self._setup.scene)
+        # released = pads wider than any way of holding A (docs/design.md, "Success checks")
+        self._grasp_width = max(g.width for g in self._setup.pair.grasps)
+        self._ok_since: float | None = None  # sim time [s] since which the full check has passed
         self._steps = 0
         return self._obs(), {"seed": trial_seed, "shape_seed": self._setup.shape_seed}
 
     def step(self, action):
         if self._setup is None:
             raise SimAssemblyError("call reset() before step()")
-        a = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
+        # validated before anything moves: a bad action raises and the step is not counted
+        a = validate_action(action, self.action_space, JOINT_ACTION_NAMES)
         g = robot.GRIPPER_OPEN + float(a[6]) * (robot.GRIPPER_CLOSED - robot.GRIPPER_OPEN)
         n = max(1, int(round(self.control_period / self._executor.control_dt)))
         unstable = None
@@ -192,14 +346,24 @@ class JointAssemblyEnv(gym.Env):
                 break
         self._steps += 1
         s = self._setup.scene
-        chk = check_assembly(s.pose_a(), s.pose_b(), s.pair, self.task)
-        terminated = bool(chk.success) or unstable is not None
-        truncated = (not terminated) and self._steps >= self.max_steps
-        info = {"unstable": unstable, "t_err_mm": chk.t_err * 1000, "r_err_deg": float(np.degrees(chk.r_err))}
         if unstable:
-            obs = {k: np.zeros(v.shape, v.dtype) for k, v in self.observation_space.spaces.items()}
-            return obs, 0.0, True, False, info
-        return self._obs(), float(chk.success), terminated, truncated, info
+            info = {"unstable": unstable, "failure": "unstable", "is_success": False,
+                    "t_err_mm": float("nan"), "r_err_deg": float("nan")}
+            return self._zero_obs(), (-1.0 if self.reward_kind == "dense" else 0.0), True, False, info
+        chk = check_trial(s, self._grasp_width)
+        now = float(s.data.time)
+        if chk.success:
+            self._ok_since = now if self._ok_since is None else self._ok_since
+        else:
+            self._ok_since = None
+        # settled: the full check has held for the task's settle time, as a trial's check follows its settle
+        success = self._ok_since is not None and now - self._ok_since >= self.task.success.settle_time - 1e-9
+        truncated = (not success) and self._steps >= self.max_steps
+        info = {"unstable": None, "failure": None if success else (chk.failure or "not_settled"),
+                "is_success": success, "check_passing": bool(chk.success),
+                "t_err_mm": chk.t_err * 1000, "r_err_deg": float(np.degrees(chk.r_err))}
+        reward = shaped_reward(chk.t_err, chk.r_err, success) if self.reward_kind == "dense" else float(success)
+        return self._obs(), reward, success, truncated, info
 
     def render(self):
         if self._setup is None or self.render_mode != "rgb_array":
@@ -221,9 +385,11 @@ def register_all() -> None:
     for name in task_names():
         cap = name.capitalize()
         if f"simassembly/{cap}-v0" not in gym.registry:
-            gym.register(id=f"simassembly/{cap}-v0", entry_point=PoseAssemblyEnv, kwargs={"task": name})
+            gym.register(id=f"simassembly/{cap}-v0", entry_point=PoseAssemblyEnv, kwargs={"task": name},
+                         max_episode_steps=1)
         if f"simassembly/{cap}Joint-v0" not in gym.registry:
-            gym.register(id=f"simassembly/{cap}Joint-v0", entry_point=JointAssemblyEnv, kwargs={"task": name})
+            gym.register(id=f"simassembly/{cap}Joint-v0", entry_point=JointAssemblyEnv, kwargs={"task": name},
+                         max_episode_steps=JOINT_MAX_STEPS)
 
 
 register_all()

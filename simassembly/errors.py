@@ -31,3 +31,19 @@ class PlanningError(SimAssemblyError):
     def __init__(self, reason: str, detail: str = ""):
         self.reason = reason
         super().__init__(f"{reason}: {detail}" if detail else reason)
+
+
+class PolicyError(SimAssemblyError):
+    """A policy failed at run time: it raised, returned a pose that is not a finite rigid transform, or its
+    server did not answer. A trial it ends is recorded as ``policy_error``, an infrastructure failure that
+    success rates exclude and ``--resume`` runs again."""
+
+
+class InfrastructureError(SimAssemblyError):
+    """The machine, not the input or the trial, failed: no OpenGL renderer, a disk or encoder fault.
+
+    Such a fault says nothing about a policy, so it must never be recorded as a trial's result."""
+
+
+class ActionError(SimAssemblyError, ValueError):
+    """A gymnasium action is malformed (shape, dtype, NaN/Inf, out of the action space's bounds)."""

@@ -7,7 +7,12 @@ and task, the seed range and the success count it reached::
 
     {"tolerance": 1,
      "oracle": {"cup": {"seed": 0, "trials": 10, "successes": 10}, ...},
-     "noisy-oracle": {"options": {"pose_noise": "5,3"}, "cup": {...}}}
+     "noisy-5mm": {"policy": "noisy-oracle", "options": {"pose_noise": "5,3"}, "cup": {...}},
+     "mine": {"policy": "my_pkg.policy:make", "options": {"checkpoint": "w.pt"}, "cup": {...}}}
+
+A top-level key is the row's label and, unless its entry gives ``"policy"``, its policy spec (any spec
+``run --policy`` takes: a built-in, a plugin, ``package.module:Factory``, ``remote://HOST:PORT``);
+``"options"`` are its ``--policy-opt`` options.
 
 A task fails the gate when its successes now fall below the baseline's by more
 than the tolerance (top level, or an entry's own ``"tolerance"``). Prints a table
@@ -29,29 +34,29 @@ from pathlib import Path
 
 from .data import success_baseline
 from .errors import ConfigError, SimAssemblyError, UnknownNameError
-from .eval.results import write_json_atomic
+from .eval.results import INFRASTRUCTURE_FAILURES, write_json_atomic
 from .eval.runner import MAX_WORKERS, TrialJob, WorkerDiedError, execute_jobs
 from .eval.trial import TrialResult
-from .policies import POLICY_NAMES, make_policy
+from .policies import PolicyOptions, check_policy_spec, make_policy, options_tuple
 from .tasks import get_task, task_names
 
 DEFAULT_BASELINE = success_baseline()
 _TOP_KEYS = ("tolerance", "comment")
-_POLICY_KEYS = ("options", "comment")
-_OPTION_KEYS = ("pose_noise",)
+_POLICY_KEYS = ("policy", "options", "comment")
 
 
 @dataclass
 class GateRow:
     """One (policy, task) line of the gate."""
 
-    policy: str
+    policy: str  # the row's label (the baseline's key)
     task: str
     seed: int
     trials: int
     baseline: int  # successes in the baseline
     tolerance: int
-    pose_noise: str = "30,20"
+    spec: str = ""  # the policy spec the trials run (the label unless the entry names one)
+    options: PolicyOptions = ()
     results: list[TrialResult] = field(default_factory=list)
 
     @property
@@ -62,6 +67,8 @@ class GateRow:
     def verdict(self) -> str:
         if len(self.results) < self.trials:
             return "INCOMPLETE"
+        if any(r.failure in INFRASTRUCTURE_FAILURES for r in self.results):
+            return "POLICY_ERROR"  # not a result: the gate fails, but says it was not the robot
         if self.now < self.baseline - self.tolerance:
             return "FAIL"
         return "better" if self.now > self.baseline else "ok"
@@ -88,9 +95,11 @@ def load_baseline(path: Path, policies: list[str] | None = None, tasks: list[str
     known_tasks = task_names()
     in_file = [k for k in raw if k not in _TOP_KEYS]
     for name in in_file:
-        if name not in POLICY_NAMES:
-            raise ConfigError(f"{path}: unknown policy {name!r}; valid choices: {', '.join(POLICY_NAMES)} "
-                              f"(top-level keys besides policies: {', '.join(_TOP_KEYS)})")
+        spec = raw[name].get("policy", name) if isinstance(raw[name], dict) else name
+        try:
+            check_policy_spec(spec, where=f"{path}: {name}")
+        except ConfigError as exc:
+            raise ConfigError(f"{exc} (top-level keys besides policies: {', '.join(_TOP_KEYS)})") from None
     for name in policies or []:
         if name not in in_file:
             raise UnknownNameError(f"policy in baseline {path.name}", name, in_file)
@@ -100,11 +109,10 @@ def load_baseline(path: Path, policies: list[str] | None = None, tasks: list[str
         if not isinstance(entry, dict):
             raise ConfigError(f"{path}: {pol}: expected an object of task -> entry")
         opts = entry.get("options", {})
-        if not isinstance(opts, dict) or set(opts) - set(_OPTION_KEYS):
-            raise ConfigError(f"{path}: {pol}.options = {opts!r}; valid keys: {', '.join(_OPTION_KEYS)}")
-        pose_noise = str(opts.get("pose_noise", "30,20"))
-        if pol in ("oracle", "noisy-oracle"):
-            make_policy(pol, pose_noise=pose_noise)  # bad options fail before any trial
+        if not isinstance(opts, dict) or not all(isinstance(v, (str, int, float)) and not isinstance(v, bool) for v in opts.values()):
+            raise ConfigError(f"{path}: {pol}.options = {opts!r}: expected an object of option -> value")
+        options = options_tuple(opts)
+        spec = str(entry.get("policy", pol))
         pol_tasks = [k for k in entry if k not in _POLICY_KEYS]
         for t in pol_tasks:
             if t not in known_tasks:
@@ -122,17 +130,19 @@ def load_baseline(path: Path, policies: list[str] | None = None, tasks: list[str
             n = _int(e.get("trials"), f"{where}.trials", 1)
             rows.append(GateRow(policy=pol, task=t, seed=_int(e.get("seed", 0), f"{where}.seed", 0), trials=n,
                                 baseline=_int(e.get("successes"), f"{where}.successes", 0, n),
-                                tolerance=_int(e.get("tolerance", tol), f"{where}.tolerance", 0), pose_noise=pose_noise))
+                                tolerance=_int(e.get("tolerance", tol), f"{where}.tolerance", 0), spec=spec, options=options))
     return rows
 
 
 def run_gate(rows: list[GateRow], workers: int, progress: bool = True) -> None:
     """Run every row's trials in one pool; fills ``row.results`` in seed order."""
     specs = {row.task: get_task(row.task) for row in rows}  # a malformed task file fails before the pool starts
+    for spec, options, task in {(row.spec, row.options, row.task) for row in rows}:  # so do a bad policy, option, checkpoint
+        make_policy(spec, task=task, options=options).close()
     jobs, owner = [], {}
     for row in rows:
         for s in range(row.seed, row.seed + row.trials):
-            job = TrialJob(specs[row.task], row.policy, s, "test", row.pose_noise)
+            job = TrialJob(specs[row.task], row.spec, s, "test", row.options)
             jobs.append(job)
             owner[job] = row
     bar = None
@@ -209,7 +219,7 @@ def main(argv: list[str] | None = None) -> int:
         print("\ninterrupted", file=sys.stderr)
         return 130
     print(format_gate(rows))
-    failed = [r for r in rows if r.verdict in ("FAIL", "INCOMPLETE")]
+    failed = [r for r in rows if r.verdict in ("FAIL", "INCOMPLETE", "POLICY_ERROR")]
     n = sum(r.trials for r in rows)
     print(f"\n{len(rows) - len(failed)}/{len(rows)} rows pass, {n} trials in {time.perf_counter() - t0:.0f} s "
           f"({a.workers} workers): {'FAILED' if failed else 'passed'}")

@@ -1,7 +1,16 @@
 """The CLI: N seeded robot trials of one task and policy, a table, the success rate and its lower bound.
 
-    python -m simassembly.run --task bread --trials 10 --policy oracle [--seed S] [--json PATH]
-        [--resume] [--workers N] [--video DIR [--video-camera CAM] [--video-size WxH] [--video-fps F]]
+    python -m simassembly.run --task bread --trials 10 [--policy SPEC [--policy-opt KEY=VALUE ...]]
+        [--seed S] [--json PATH] [--resume] [--workers N] [--on-policy-error stop|continue]
+        [--video DIR [--video-camera CAM] [--video-size WxH] [--video-fps F]]
+
+``--policy`` defaults to ``twobytwo``, the paper's network; ``oracle`` (the true poses) measures the
+pipeline's own ceiling. A spec may also name an installed plugin, ``package.module:Factory`` or
+``remote://HOST:PORT`` (``python -m simassembly.serve``); ``--checkpoint PATH`` and ``--pose-noise MM,DEG``
+are shorthands for ``--policy-opt checkpoint=PATH`` and ``--policy-opt pose_noise=MM,DEG``. A trial the
+policy fails (it raised, returned a non-rigid pose, its server went away) is a ``policy_error``:
+excluded from the success rate; ``--on-policy-error stop`` (the default) then ends the run (exit 1,
+finished trials kept, ``--resume`` runs the rest), ``continue`` goes on.
 
 Trial i uses seed S+i (shape ``test_seeds[(S+i) % n_test]``). With ``--json``
 the results file is rewritten atomically after every trial, so an interrupted
@@ -18,35 +27,46 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import statistics
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from .errors import ConfigError, SimAssemblyError, UnknownNameError
-from .eval.results import format_table, load_results, summarize, task_file_digest, write_json_atomic
-from .eval.runner import MAX_WORKERS, RunConfig, TrialJob, WorkerDiedError, execute_jobs
+from .eval.results import INFRASTRUCTURE_FAILURES, counted, format_table, load_results, summarize, task_file_digest, write_json_atomic
+from .eval.runner import MAX_WORKERS, ON_POLICY_ERROR, RunConfig, TrialJob, WorkerDiedError, execute_jobs
 from .eval.trial import SPLITS, TrialResult
-from .policies import POLICY_NAMES, make_policy
+from .policies import make_policy, parse_policy_options, policy_choices
 from .tasks import get_task, task_names
 
 EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_FAILED = 2, 130, 1
 
 
+class PolicyStopped(SimAssemblyError):
+    """A trial ended in ``policy_error`` and the run was asked to stop on it."""
+
+
 # ----------------------------------------------------------------------------- argv -> config
-def parse_args(argv: list[str] | None) -> RunConfig:
+def parse_args(argv: list[str] | None) -> tuple[RunConfig, dict]:
+    """argv -> the run's config and the video settings (validated by :func:`validate`)."""
     from .sim.scene import CAMERAS
 
     p = argparse.ArgumentParser(prog="python -m simassembly.run", description="Robot assembly trials in MuJoCo.")
     p.add_argument("--task", required=True, help=f"one of: {', '.join(task_names())}")
-    p.add_argument("--policy", default="oracle", help=f"one of: {', '.join(POLICY_NAMES)} [oracle]")
+    p.add_argument("--policy", default="twobytwo",
+                   help=f"one of: {', '.join(policy_choices())}; or package.module:Factory, or remote://HOST:PORT [twobytwo]")
+    p.add_argument("--policy-opt", action="append", default=[], metavar="KEY=VALUE", help="a policy option (repeatable)")
     p.add_argument("--trials", type=int, default=10, help="number of trials [10]")
     p.add_argument("--seed", type=int, default=0, help="base seed; trial i uses seed+i [0]")
     p.add_argument("--split", default="test", help=f"shape split, one of {', '.join(SPLITS)} [test]")
-    p.add_argument("--pose-noise", default="30,20", help="noisy-oracle error MM,DEG [30,20]")
-    p.add_argument("--checkpoint", default=None, help="learned policies: checkpoint file [policies/<policy>/<task>.pt]")
+    p.add_argument("--pose-noise", default=None, help="noisy-oracle error MM,DEG (= --policy-opt pose_noise=MM,DEG) [30,20]")
+    p.add_argument("--checkpoint", default=None, help="learned policies: checkpoint file (= --policy-opt checkpoint=PATH) "
+                   "[policies/<policy>/<task>.pt]")
     p.add_argument("--json", default=None, help="write results here (rewritten atomically after each trial)")
     p.add_argument("--resume", action="store_true", help="continue the run in --json: only the seeds it lacks")
     p.add_argument("--workers", type=int, default=1, help=f"trials in N processes, 1..{MAX_WORKERS} [1]")
+    p.add_argument("--on-policy-error", default="stop", help=f"one of {', '.join(ON_POLICY_ERROR)} [stop]")
     p.add_argument("--video", default=None, metavar="DIR", help="write DIR/<task>_<policy>_seed<S>.mp4 per trial")
     p.add_argument("--video-camera", default="cam_left", help=f"scene camera, one of {', '.join(CAMERAS)} [cam_left]")
     p.add_argument("--video-size", default="320x240", help="WxH of each view [320x240]")
@@ -54,14 +74,20 @@ def parse_args(argv: list[str] | None) -> RunConfig:
     p.add_argument("--no-video-wrist", dest="video_wrist", action="store_false", help="scene camera only, no wrist view")
     p.add_argument("--video-msaa", type=int, default=0, help="multisamples per pixel, 0..8 (4: smoother, ~2x slower) [0]")
     a = p.parse_args(argv)
-    return RunConfig(task=a.task, policy=a.policy, trials=a.trials, seed=a.seed, split=a.split,
-                     pose_noise=a.pose_noise, checkpoint=a.checkpoint, json=a.json, resume=a.resume, workers=a.workers, video=a.video,
-                     video_camera=a.video_camera, video_size=a.video_size, video_fps=a.video_fps,
-                     video_wrist=a.video_wrist, video_msaa=a.video_msaa)
+    opts = list(a.policy_opt)
+    for key, value in (("pose_noise", a.pose_noise), ("checkpoint", a.checkpoint)):  # shorthands of --policy-opt
+        if value is not None:
+            opts.append(f"{key}={value}")
+    cfg = RunConfig(task=a.task, policy=a.policy, policy_options=(*opts,), trials=a.trials, seed=a.seed,  # type: ignore[arg-type]
+                    split=a.split, json=a.json, resume=a.resume, workers=a.workers, on_policy_error=a.on_policy_error)
+    video = dict(directory=a.video, camera=a.video_camera, size=a.video_size, fps=a.video_fps, wrist=a.video_wrist, msaa=a.video_msaa)
+    return cfg, video
 
 
-def validate(cfg: RunConfig) -> None:
-    """Every flag checked before anything runs or any file is written."""
+def validate(cfg: RunConfig, video: dict) -> tuple[RunConfig, object]:
+    """Every flag checked before anything runs or any file is written; returns the config with its policy
+    options parsed, and the video spec (None without ``--video``)."""
+    cfg = replace(cfg, policy_options=parse_policy_options(cfg.policy_options))
     if cfg.trials < 1:
         raise ConfigError(f"--trials {cfg.trials}: must be >= 1")
     if cfg.seed < 0:
@@ -71,51 +97,59 @@ def validate(cfg: RunConfig) -> None:
     if not 1 <= cfg.workers <= MAX_WORKERS:
         raise ConfigError(f"--workers {cfg.workers}: must be an integer in 1..{MAX_WORKERS} "
                           f"(this machine has {os.cpu_count()} CPU cores)")
+    if cfg.on_policy_error not in ON_POLICY_ERROR:
+        raise UnknownNameError("--on-policy-error", cfg.on_policy_error, ON_POLICY_ERROR)
     if cfg.resume and not cfg.json:
         raise ConfigError("--resume needs --json PATH: the results file to continue")
     if cfg.json and Path(cfg.json).is_dir():
         raise ConfigError(f"--json {cfg.json}: is a folder; give a file path, e.g. {Path(cfg.json) / 'results.json'}")
-    if cfg.video is not None:
-        video_spec(cfg)
+    return cfg, (video_spec(video) if video.get("directory") else None)
 
 
-def video_spec(cfg: RunConfig):
+def video_spec(v: dict):
     from .sim.scene import CAMERAS
     from .sim.video import VideoSpec, parse_video_size, validate_camera, validate_fps
 
-    w, h = parse_video_size(cfg.video_size)
-    validate_fps(cfg.video_fps)
-    validate_camera(cfg.video_camera, CAMERAS)
-    if not 0 <= cfg.video_msaa <= 8:
-        raise ConfigError(f"--video-msaa {cfg.video_msaa}: must be in 0..8")
-    if Path(cfg.video).exists() and not Path(cfg.video).is_dir():
-        raise ConfigError(f"--video {cfg.video}: exists and is not a folder")
-    return VideoSpec(directory=cfg.video, camera=cfg.video_camera, width=w, height=h, fps=cfg.video_fps,
-                     wrist=cfg.video_wrist, msaa=cfg.video_msaa)
+    w, h = parse_video_size(v["size"])
+    validate_fps(v["fps"])
+    validate_camera(v["camera"], CAMERAS)
+    if not 0 <= v["msaa"] <= 8:
+        raise ConfigError(f"--video-msaa {v['msaa']}: must be in 0..8")
+    if Path(v["directory"]).exists() and not Path(v["directory"]).is_dir():
+        raise ConfigError(f"--video {v['directory']}: exists and is not a folder")
+    return VideoSpec(directory=v["directory"], camera=v["camera"], width=w, height=h, fps=v["fps"], wrist=v["wrist"], msaa=v["msaa"])
 
 
 # ----------------------------------------------------------------------------- main
 def main(argv: list[str] | None = None) -> int:
-    cfg = parse_args(argv)
+    raw_cfg, video = parse_args(argv)
+    policy = None
     try:
-        validate(cfg)
+        cfg, vspec = validate(raw_cfg, video)
         task = get_task(cfg.task)
-        make_policy(cfg.policy, pose_noise=cfg.pose_noise, task=cfg.task, checkpoint=cfg.checkpoint)  # fails before any trial
-        vspec = video_spec(cfg) if cfg.video else None
+        policy = make_policy(cfg.policy, task=cfg.task, options=cfg.policy_options)  # fails before any trial
+        if vspec is not None:
+            from .sim.video import ensure_gl_backend
+
+            ensure_gl_backend()
         sha = task_file_digest(task)
-        done = load_results(Path(cfg.json), cfg, sha) if cfg.resume else []
+        fingerprint = policy.fingerprint
+        done = load_results(Path(cfg.json), cfg, sha, fingerprint) if cfg.resume else []
     except SimAssemblyError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    finally:
+        if policy is not None:
+            policy.close()  # the trials build their own (in each worker)
     from tqdm import tqdm
 
     if cfg.json and not cfg.resume and Path(cfg.json).exists():
         print(f"note: overwriting {cfg.json} (use --resume to continue it)", file=sys.stderr)
     have = {r.seed for r in done}
-    jobs = [TrialJob(task, cfg.policy, s, cfg.split, cfg.pose_noise, vspec, cfg.checkpoint)
-            for s in range(cfg.seed, cfg.seed + cfg.trials) if s not in have]
+    jobs = (TrialJob(task, cfg.policy, s, cfg.split, cfg.policy_options, vspec)
+            for s in range(cfg.seed, cfg.seed + cfg.trials) if s not in have)
     if cfg.resume:
-        print(f"resuming {cfg.json}: {len(done)} of {cfg.trials} trials done, {len(jobs)} to run", file=sys.stderr)
+        print(f"resuming {cfg.json}: {len(done)} of {cfg.trials} trials done, {cfg.trials - len(done)} to run", file=sys.stderr)
     results: list[TrialResult] = list(done)
     t0 = time.perf_counter()
     bar = tqdm(total=cfg.trials, initial=len(done), desc=f"{cfg.task}/{cfg.policy}", unit="trial", file=sys.stderr)
@@ -123,39 +157,52 @@ def main(argv: list[str] | None = None) -> int:
     def record(job: TrialJob, r: TrialResult) -> None:
         results.append(r)
         bar.update(1)
-        bar.set_postfix_str(f"{sum(x.success for x in results)}/{len(results)} ok")
+        scored = counted(results)
+        bar.set_postfix_str(f"{sum(x.success for x in scored)}/{len(scored)} ok")
         if cfg.json:
-            write_json_atomic(Path(cfg.json), summarize(cfg, results, sha))
+            write_json_atomic(Path(cfg.json), summarize(cfg, results, sha, fingerprint))
+        if r.failure in INFRASTRUCTURE_FAILURES and cfg.on_policy_error == "stop":
+            raise PolicyStopped(f"seed {r.seed}: {r.failure}: {r.detail}")
 
-    if cfg.json and not jobs:
-        write_json_atomic(Path(cfg.json), summarize(cfg, results, sha))
+    if cfg.json and len(done) == cfg.trials:
+        write_json_atomic(Path(cfg.json), summarize(cfg, results, sha, fingerprint))
     try:
         execute_jobs(jobs, cfg.workers, record)
     except OSError as exc:  # e.g. the results file's folder is not writable
         bar.close()
         print(f"\nerror: cannot write results: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    except (KeyboardInterrupt, WorkerDiedError) as exc:
+    except (KeyboardInterrupt, WorkerDiedError, PolicyStopped) as exc:
         bar.close()
         kept = f" and kept in {cfg.json}; continue with the same command plus --resume" if cfg.json else " (no --json: not kept)"
-        why = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"error: {exc}"
-        print(f"\n{why}: {len(results)} of {cfg.trials} trials finished{kept}", file=sys.stderr)
+        why = ("interrupted" if isinstance(exc, KeyboardInterrupt) else
+               f"stopped: the policy failed ({exc}); --on-policy-error continue would go on" if isinstance(exc, PolicyStopped)
+               else f"error: {exc}")
+        n_done = len(counted(results))
+        print(f"\n{why}: {n_done} of {cfg.trials} trials finished{kept}", file=sys.stderr)
         return EXIT_INTERRUPTED if isinstance(exc, KeyboardInterrupt) else EXIT_FAILED
     bar.close()
     results.sort(key=lambda r: r.seed)
-    s = summarize(cfg, results, sha)
+    s = summarize(cfg, results, sha, fingerprint)
     print(format_table(results))
+    rate = f"{100 * s['success_rate']:.0f}%" if s["success_rate"] is not None else "no scored trial"
     print(f"\n{cfg.task} / {cfg.policy}: {s['successes']}/{s['n_trials']} successes "
-          f"({100 * s['success_rate']:.0f}%), 95% lower bound {100 * s['success_lower_bound_95']:.0f}% "
+          f"({rate}), 95% lower bound {100 * s['success_lower_bound_95']:.0f}% "
           f"[{time.perf_counter() - t0:.0f} s{f', {cfg.workers} workers' if cfg.workers > 1 else ''}]")
+    latencies = sorted(1000 * r.timings["predict"] for r in results if "predict" in r.timings)
+    if latencies:
+        print(f"policy latency: median {statistics.median(latencies):.0f} ms, max {latencies[-1]:.0f} ms per trial")
+    if s["n_infrastructure_failures"]:
+        print(f"warning: {s['n_infrastructure_failures']} trial(s) ended in a policy failure, not counted; "
+              "--resume runs them again", file=sys.stderr)
     if vspec is not None:
         ran = [r for r in results if "video" in r.timings]
         if ran:
             per = sum(r.timings["video"] for r in ran) / len(ran)
             print(f"videos: {len(ran)} in {vspec.directory}, rendering {per:.1f} s per trial")
-    if any(not math.isfinite(r.t_err_mm) for r in results):
+    if any(not math.isfinite(r.t_err_mm) for r in counted(results)):
         print("warning: some final errors are not finite", file=sys.stderr)
-    return 0
+    return EXIT_FAILED if s["n_infrastructure_failures"] else 0
 
 
 if __name__ == "__main__":

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .errors import ConfigError, SimAssemblyError
+from .errors import CheckpointError, ConfigError, SimAssemblyError
 from .eval.datasets import DEFAULT_DIR, check_digest, dataset_path, load_dataset
 from .geometry import Symmetry, make_pose, random_rotation
 from .learning.checkpoints import FORMAT
@@ -40,6 +40,7 @@ from .learning.models import arch_of, build_network
 from .learning.rotations import SymmetryBatch
 from .learning.se3assembly import SE3AssemblyConfig
 from .learning.twostep import AxisInfo, TwoStepConfig, pose_loss, targets_from_matrix
+from .outputs import check_output_dir, check_output_file
 from .tasks import get_task
 
 DEFAULT_OUT = Path("policies/twobytwo")
@@ -67,9 +68,49 @@ class TrainConfig:
     # 256 points: the kNN graph is quadratic in N; 512 points cost 5x per step on these CPUs
     model: TwoStepConfig | SE3AssemblyConfig = dataclasses.field(default_factory=lambda: TwoStepConfig(n_points=256))
 
+    def __post_init__(self) -> None:
+        # every budget and size is checked here, so a bad flag fails before any data is read
+        if not self.tasks or not all(isinstance(t, str) and t for t in self.tasks):
+            raise ConfigError(f"--task {','.join(map(str, self.tasks))!r}: give one task or several separated by commas")
+        if not isinstance(self.name, str) or not self.name or self.name in (".", "..") or "/" in self.name \
+                or "\\" in self.name:
+            raise ConfigError(f"--name {self.name!r}: must be a plain file name (no folder separators)")
+        _positive("--minutes", self.minutes)
+        _positive("--lr", self.lr)
+        _positive_int("--max-steps", self.max_steps)
+        _positive_int("--batch", self.batch)
+        _positive_int("--threads", self.threads)
+        _positive_int("--save-every", self.save_every)
+        if self.steps is not None:
+            _positive_int("--steps", self.steps)
+        if _number(self.weight_decay) is None or self.weight_decay < 0:
+            raise ConfigError(f"weight_decay {self.weight_decay!r}: must be a finite number >= 0")
+        if _number(self.val_frac) is None or not 0.0 <= self.val_frac < 1.0:
+            raise ConfigError(f"val_frac {self.val_frac!r}: must be a finite number in [0, 1)")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer) or self.seed < 0:
+            raise ConfigError(f"seed {self.seed!r}: must be an integer >= 0")
+
     @property
     def arch(self) -> str:
         return arch_of(self.model)
+
+
+def _number(v: object) -> float | None:
+    """``v`` as a finite float, or None (booleans are not numbers here)."""
+    if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+        return None
+    return float(v) if math.isfinite(float(v)) else None
+
+
+def _positive(flag: str, v: object) -> None:
+    x = _number(v)
+    if x is None or x <= 0:
+        raise ConfigError(f"{flag} {v!r}: must be a finite number > 0")
+
+
+def _positive_int(flag: str, v: object) -> None:
+    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+        raise ConfigError(f"{flag} {v!r}: must be an integer >= 1")
 
 
 class PairSamples:
@@ -173,9 +214,30 @@ def save_policy(path: Path, net, cfg: TrainConfig, info: dict) -> None:
     tmp.replace(path)
 
 
+def output_paths(out_dir: Path, name: str) -> dict[str, Path]:
+    """The files a training run writes, each checked (``simassembly.outputs``) and resolved through symlinks:
+    ``policy`` (``<name>.pt``), ``card`` (``<name>.md``), ``resume`` (``<name>.ckpt.pt``). ``out_dir`` may hold
+    other checkpoints (it is the policies' folder)."""
+    out_dir = check_output_dir(out_dir, "--out", force=True)
+    return {k: check_output_file(out_dir / f"{name}{ext}", "--out")
+            for k, ext in (("policy", ".pt"), ("card", ".md"), ("resume", ".ckpt.pt"))}
+
+
+def check_points(data: dict[str, np.ndarray], path: Path, n_points: int) -> None:
+    """Every cloud of a dataset must have at least the network's ``n_points`` (they are subsampled, not repeated)."""
+    for key in ("full_cloud_a", "full_cloud_b", "cam_cloud_a", "cam_cloud_b"):
+        arr = data.get(key)
+        if arr is None or arr.ndim != 3 or arr.shape[2] != 3:
+            raise ConfigError(f"dataset {path}: no {key} array of shape (samples, points, 3); rebuild it with "
+                              "python -m simassembly.dataset")
+        if arr.shape[1] < n_points:
+            raise ConfigError(f"dataset {path}: its clouds have {arr.shape[1]} points ({key}), fewer than the "
+                              f"{n_points} the network samples; rebuild it with python -m simassembly.dataset "
+                              f"--points {n_points} (or more)")
+
+
 def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
-    torch.set_num_threads(cfg.threads)
-    torch.manual_seed(cfg.seed)
+    paths = output_paths(out_dir, cfg.name)  # before any data is read: a bad --out fails fast
     datas = []
     for t in cfg.tasks:
         get_task(t)
@@ -185,7 +247,10 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
         d = load_dataset(p)
         if not check_digest(d, get_task(t), p):
             print(f"warning: {p} predates shape digests; it cannot be checked against the current shapes", file=sys.stderr)
+        check_points(d, p, cfg.model.n_points)
         datas.append(d)
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
     # hold out the last shapes of each task (both of their samples)
     train_idx, val_idx, offset = [], [], 0
     full = PairSamples(datas)
@@ -198,11 +263,14 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
             val_idx.extend(range(base + n - n_val, base + n))
         offset += 2 * n
     train_set, val_set = full.subset(np.array(train_idx)), full.subset(np.array(val_idx))
+    if train_set.n < cfg.batch:
+        raise ConfigError(f"--batch {cfg.batch}: the datasets give only {train_set.n} training samples "
+                          f"({', '.join(cfg.tasks)}); use a smaller batch or build more shapes")
 
     net = build_network(cfg.arch, cfg.model)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    ckpt = out_dir / f"{cfg.name}.ckpt.pt"
+    paths["policy"].parent.mkdir(parents=True, exist_ok=True)
+    ckpt = paths["resume"]
     step, elapsed, history = 0, 0.0, []
     rng = np.random.default_rng(cfg.seed)
     prior_minutes, prior_steps = 0.0, 0
@@ -219,7 +287,12 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
         prior_minutes = float(payload["info"].get("train_minutes", 0.0)) + float(payload["info"].get("prior_minutes", 0.0))
         prior_steps = int(payload["info"].get("steps", 0)) + int(payload["info"].get("prior_steps", 0))
     if ckpt.exists():
-        state = torch.load(ckpt, weights_only=False)
+        try:  # tensors and plain data only: no code runs from the file
+            state = torch.load(ckpt, map_location="cpu", weights_only=True)
+        except Exception as exc:
+            raise CheckpointError(f"resume file {ckpt} is unsafe or corrupt ({type(exc).__name__}: "
+                                  f"{str(exc).strip().splitlines()[0] if str(exc).strip() else ''}); "
+                                  "delete it to train from the start") from exc
         net.load_state_dict(state["model"])
         opt.load_state_dict(state["optim"])
         step, elapsed, history = state["step"], state["elapsed"], state["history"]
@@ -273,8 +346,8 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
     info = {"steps": step, "train_minutes": elapsed / 60, "prior_minutes": prior_minutes, "prior_steps": int(prior_steps),
             "init": cfg.init, "n_train_samples": train_set.n, "n_val_samples": val_set.n,
             "val": val, "history": history[-20:], "tasks": list(cfg.tasks), "layouts": layouts}
-    save_policy(out_dir / f"{cfg.name}.pt", net, cfg, info)
-    write_model_card(out_dir / f"{cfg.name}.md", cfg, info, sum(p.numel() for p in net.parameters()))
+    save_policy(paths["policy"], net, cfg, info)
+    write_model_card(paths["card"], cfg, info, sum(p.numel() for p in net.parameters()), out_dir=Path(out_dir))
     return info
 
 
@@ -334,14 +407,15 @@ def _prior_text(info: dict) -> str:
             f"**{total:.1f} min in all**")
 
 
-def write_model_card(path: Path, cfg: TrainConfig, info: dict, n_params: int) -> None:
-    """The card: what was trained on what, for how long, and how it scores on held-out train-split shapes."""
+def write_model_card(path: Path, cfg: TrainConfig, info: dict, n_params: int, out_dir: Path | None = None) -> None:
+    """The card: what was trained on what, for how long, and how it scores on held-out train-split shapes.
+    ``out_dir``: the ``--out`` the command was given [the card's folder]."""
     v = info["val"]
     m = dataclasses.asdict(cfg.model)
     budget = f"{cfg.steps} steps (fixed)" if cfg.steps else f"{cfg.minutes:g} min (time budget)"
     text = f"""# pose-network checkpoint `{cfg.name}` ({cfg.arch})
 
-Trained by `{train_command(cfg, path.parent)}`.
+Trained by `{train_command(cfg, out_dir or path.parent)}`.
 
 - Network: {_network_description(cfg, n_params)}
 - Tasks: {', '.join(cfg.tasks)}; data `data/<task>_train.npz` from `python -m simassembly.dataset`
@@ -405,9 +479,6 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     tasks = tuple(t.strip() for t in a.task.split(",") if t.strip())
     try:
-        if a.minutes <= 0 or a.batch < 1 or a.threads < 1 or (a.steps is not None and a.steps < 1):
-            raise ConfigError(f"--minutes {a.minutes}, --batch {a.batch}, --threads {a.threads}, --steps {a.steps}: "
-                              "must be positive")
         model = model_config(a.arch, encoder=a.encoder, single_scale=a.single_scale, joint=a.joint,
                              a_translation=a.a_translation)
         cfg = TrainConfig(tasks=tasks, name=a.name or "_".join(tasks), minutes=a.minutes, max_steps=a.max_steps,

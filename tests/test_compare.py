@@ -46,7 +46,7 @@ def test_writes_robot_table_chart_and_reuses_results(tmp_path, monkeypatch, caps
 def _fake_results(jobs):
     from simassembly.eval.trial import TrialResult
 
-    return [TrialResult(j.task, j.policy, j.seed, 0, False, "dropped", "fake", 1.0, 1.0) for j in jobs]
+    return [TrialResult(j.task.name, j.policy, j.seed, 0, False, "dropped", "fake", 1.0, 1.0) for j in jobs]
 
 
 def test_interrupted_run_keeps_finished_trials_and_resumes(tmp_path, monkeypatch):
@@ -90,7 +90,7 @@ def test_missing_checkpoint_says_how_to_train_it(tmp_path, monkeypatch, capsys):
     assert compare.main(["--tasks", "cup", "--policies", "se3assembly", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
     assert "se3assembly" in err and "train_baselines --policies se3assembly" in err
-    assert compare.available_policies(["cup"]) == ["oracle"]
+    assert [e.label for e in compare.available_policies(["cup"])] == ["oracle"]
 
 
 def test_pose_table_for_a_learned_policy(tmp_path, monkeypatch):
@@ -109,7 +109,7 @@ def test_pose_table_for_a_learned_policy(tmp_path, monkeypatch):
     train(TrainConfig(tasks=("cup",), name="cup", steps=2, batch=2, threads=1, model=TwoStepConfig.tiny()), data,
           root / "twobytwo")
     monkeypatch.setattr(twobytwo, "POLICY_ROOT", root)
-    assert compare.available_policies(["cup"]) == ["oracle", "twobytwo"]
+    assert [e.label for e in compare.available_policies(["cup"])] == ["oracle", "twobytwo"]
     out = tmp_path / "cmp"
     monkeypatch.setattr(compare, "execute_jobs", lambda jobs, w, on_result:
                         [on_result(j, r) for j, r in zip(jobs, _fake_results(jobs), strict=True)])

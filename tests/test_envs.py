@@ -1,14 +1,20 @@
-"""gymnasium: every registered environment passes check_env; seeding goes through reset(seed=...)."""
+"""gymnasium: every registered environment passes check_env, survives random actions and succeeds only as a
+trial does (released, settled, checked); seeding goes through reset(seed=...)."""
 
-import gymnasium as gym
-import numpy as np
-import pytest
-from gymnasium.utils.env_checker import check_env
+import os
 
-from simassembly.envs import env_ids
-from simassembly.eval.trial import ground_truth
-from simassembly.geometry import matrix_to_quat_wxyz
-from simassembly.tasks import task_names
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco's import, which reads it
+
+import gymnasium as gym  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+from simassembly.envs import JointAssemblyEnv, env_ids  # noqa: E402
+from simassembly.eval.trial import ground_truth  # noqa: E402
+from simassembly.geometry import matrix_to_quat_wxyz  # noqa: E402
+from simassembly.tasks import task_names  # noqa: E402
 
 
 def test_every_task_has_both_envs():
@@ -38,4 +44,47 @@ def test_pose_env_with_true_poses_succeeds_and_seeding_repeats():
     assert reward == 1.0 and terminated, info["result"]["failure"]
     obs2, info2 = env.reset(seed=5)
     assert info1 == info2 and np.array_equal(obs1["cloud_a"], obs2["cloud_a"])
+    env.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", env_ids())
+def test_200_random_action_steps(env_id):
+    """Random actions (each pose-level step is a whole trial): no exception, every observation in its space."""
+    env = gym.make(env_id, n_points=32)
+    env.action_space.seed(0)
+    obs, _ = env.reset(seed=0)
+    for i in range(200):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs), (i, info)
+        assert np.isfinite(reward) and isinstance(info["is_success"], bool)
+        if terminated or truncated:
+            obs, _ = env.reset(seed=i + 1)
+    env.close()
+
+
+@pytest.mark.slow
+def test_joint_success_needs_release_and_settling():
+    """A placed assembled on B is no success while the gripper is closed, and one only after settle_s open."""
+    env = JointAssemblyEnv("cup", n_points=32)
+    env.reset(seed=0)
+    s = env._setup.scene
+    T = s.pose_b()
+    adr = s.model.jnt_qposadr[s.model.body_jntadr[s.body_a]]
+    s.data.qpos[adr: adr + 7] = np.r_[T[:3, 3], matrix_to_quat_wxyz(T[:3, :3])]  # assembled: T_world_a = T_world_b
+    s.data.qvel[s.model.jnt_dofadr[s.model.body_jntadr[s.body_a]]:][:6] = 0.0
+    mujoco.mj_forward(s.model, s.data)
+    q = s.data.qpos[s.robot_ids.arm_qpos_adr].copy()
+    for _ in range(15):  # 1.5 s with the gripper closed: the pose is right, but A is not released
+        _, reward, terminated, _, info = env.step(np.r_[q, 1.0])
+        assert reward == 0.0 and not terminated and not info["is_success"]
+    assert info["failure"] == "not_released"
+    steps = 0
+    while steps < 40:
+        _, reward, terminated, _, info = env.step(np.r_[q, 0.0])
+        steps += 1
+        if terminated:
+            break
+    assert info["is_success"] and reward == 1.0
+    assert steps * env.control_period >= env.task.success.settle_time  # the full check held for settle_s first
     env.close()

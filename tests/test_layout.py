@@ -13,7 +13,7 @@ import pytest
 import simassembly
 
 ROOT = pathlib.Path(simassembly.__file__).parent
-FRONT_ENDS = {"run", "compare", "regress", "train", "train_baselines", "bench_trial", "bench_pose", "dataset", "scene"}
+FRONT_ENDS = {"run", "compare", "regress", "train", "train_baselines", "bench_trial", "bench_pose", "dataset", "scene", "serve"}
 
 
 def _module_name(path: pathlib.Path) -> str:

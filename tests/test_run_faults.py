@@ -15,7 +15,6 @@ import simassembly.eval.runner as run_mod
 from simassembly.eval.results import summarize, task_file_digest, write_json_atomic
 from simassembly.eval.runner import RunConfig
 from simassembly.eval.trial import failed_result
-from simassembly.policies import make_policy
 from simassembly.run import main as run_main
 from simassembly.tasks import get_task
 
@@ -36,7 +35,7 @@ def _trials(path: Path) -> list[dict]:
 def _fake_results(path: Path, cfg: RunConfig, seeds, detail="from the file") -> str:
     """A results file as a run of ``cfg`` would have left it, with placeholder trials (no physics)."""
     task = get_task(cfg.task)
-    rs = [failed_result(task, make_policy(cfg.policy), s, cfg.split, "dropped", detail) for s in seeds]
+    rs = [failed_result(task, cfg.policy, s, cfg.split, "dropped", detail) for s in seeds]
     write_json_atomic(path, summarize(cfg, rs, task_file_digest(task)))
     return path.read_text()
 
@@ -51,7 +50,7 @@ def _fake_results(path: Path, cfg: RunConfig, seeds, detail="from the file") -> 
 ])
 def test_bad_flags_exit_2_and_leave_results_alone(tmp_path, capsys, flags, needles):
     out = tmp_path / "r.json"
-    before = _fake_results(out, RunConfig(task="cup"), [0])
+    before = _fake_results(out, RunConfig(task="cup", policy="oracle"), [0])
     assert run_main(["--task", "cup", "--json", str(out), *flags]) == 2
     err = capsys.readouterr().err
     assert all(n in err for n in needles), err
@@ -75,14 +74,14 @@ def test_resume_needs_json_and_a_readable_results_file(tmp_path, capsys):
 
 def test_resume_refuses_another_run(tmp_path, capsys):
     out = tmp_path / "r.json"
-    before = _fake_results(out, RunConfig(task="bread", trials=3), [0])
+    before = _fake_results(out, RunConfig(task="bread", trials=3, policy="oracle"), [0])
     for flags, needle in ((["--task", "cup"], "'bread' in the file, 'cup' now"),
                           (["--task", "bread", "--policy", "noisy-oracle"], "'oracle' in the file, 'noisy-oracle' now"),
                           (["--task", "bread", "--seed", "5"], "seed: 0 in the file, 5 now")):
-        assert run_main([*flags, "--trials", "3", "--resume", "--json", str(out)]) == 2
+        assert run_main(["--policy", "oracle", *flags, "--trials", "3", "--resume", "--json", str(out)]) == 2
         assert needle in capsys.readouterr().err
-    _fake_results(out, RunConfig(task="bread", trials=3), [0, 2])
-    assert run_main(["--task", "bread", "--trials", "2", "--resume", "--json", str(out)]) == 2
+    _fake_results(out, RunConfig(task="bread", trials=3, policy="oracle"), [0, 2])
+    assert run_main(["--task", "bread", "--policy", "oracle", "--trials", "2", "--resume", "--json", str(out)]) == 2
     assert "seed 2" in capsys.readouterr().err
     out.write_text(before)
 
@@ -90,8 +89,8 @@ def test_resume_refuses_another_run(tmp_path, capsys):
 @pytest.mark.slow
 def test_resume_skips_seeds_in_the_file(tmp_path):
     out = tmp_path / "r.json"
-    _fake_results(out, RunConfig(task="bread", trials=2), [0])
-    assert run_main(["--task", "bread", "--trials", "2", "--resume", "--json", str(out)]) == 0
+    _fake_results(out, RunConfig(task="bread", trials=2, policy="oracle"), [0])
+    assert run_main(["--task", "bread", "--policy", "oracle", "--trials", "2", "--resume", "--json", str(out)]) == 0
     trials = _trials(out)
     assert [t["seed"] for t in trials] == [0, 1]
     assert trials[0]["detail"] == "from the file"  # kept, not rerun
@@ -135,7 +134,7 @@ def test_unstable_trial_is_a_recorded_failure_and_the_run_goes_on(tmp_path, monk
 
     monkeypatch.setattr(run_mod, "run_trial", nan_on_seed_0)
     out = tmp_path / "r.json"
-    assert run_main(["--task", "bread", "--trials", "2", "--json", str(out)]) == 0
+    assert run_main(["--task", "bread", "--policy", "oracle", "--trials", "2", "--json", str(out)]) == 0
     t0, t1 = _trials(out)
     assert not t0["success"] and t0["failure"] == "unstable" and "NaN" in t0["detail"]
     assert t1["success"] and t1["seed"] == 1
@@ -144,7 +143,7 @@ def test_unstable_trial_is_a_recorded_failure_and_the_run_goes_on(tmp_path, monk
 @pytest.mark.slow
 def test_killed_run_resumes_with_every_seed_once(tmp_path):
     out = tmp_path / "r.json"
-    cmd = [sys.executable, "-m", "simassembly.run", "--task", "bread", "--trials", "3", "--json", str(out)]
+    cmd = [sys.executable, "-m", "simassembly.run", "--task", "bread", "--policy", "oracle", "--trials", "3", "--json", str(out)]
     p = subprocess.Popen(cmd, cwd=REPO, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 90
@@ -165,7 +164,8 @@ def test_killed_run_resumes_with_every_seed_once(tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_with_workers_keeps_finished_trials(tmp_path):
     out = tmp_path / "r.json"
-    cmd = [sys.executable, "-m", "simassembly.run", "--task", "bread", "--trials", "6", "--workers", "2", "--json", str(out)]
+    cmd = [sys.executable, "-m", "simassembly.run", "--task", "bread", "--policy", "oracle", "--trials", "6", "--workers", "2",
+           "--json", str(out)]
     # its own process group, like a shell job: Ctrl-C reaches the parent and the workers
     p = subprocess.Popen(cmd, cwd=REPO, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)

@@ -26,12 +26,13 @@ def data_dir(tmp_path_factory):
     return d
 
 
-@pytest.mark.parametrize("model", [SE3AssemblyConfig.tiny(), replace(TwoStepConfig.tiny(), joint=True),
-                                   replace(TwoStepConfig.tiny(), encoder="pointnet")])
-def test_every_architecture_trains_saves_and_loads_as_a_policy(data_dir, tmp_path, model):
+@pytest.mark.parametrize("model, policy", [(SE3AssemblyConfig.tiny(), "se3assembly"),
+                                           (replace(TwoStepConfig.tiny(), joint=True), "twobytwo-joint"),
+                                           (replace(TwoStepConfig.tiny(), encoder="pointnet"), "twobytwo-pointnet")])
+def test_every_architecture_trains_saves_and_loads_as_a_policy(data_dir, tmp_path, model, policy):
     info = train(TrainConfig(tasks=("bread",), name="m", steps=3, batch=2, threads=1, model=model), data_dir, tmp_path)
     assert info["steps"] == 3
-    pol = LearnedPosePolicy("se3assembly", task="bread", checkpoint=tmp_path / "m.pt")
+    pol = LearnedPosePolicy(policy, task="bread", checkpoint=tmp_path / "m.pt")  # the policy the network is
     rng = np.random.default_rng(0)
     pred = pol.predict(rng.normal(size=(200, 3)) * 0.05, rng.normal(size=(300, 3)) * 0.1)
     assert np.allclose(pred.m_a[:3, :3] @ pred.m_a[:3, :3].T, np.eye(3), atol=1e-5)
@@ -105,3 +106,64 @@ def test_comparison_set_flags_change_one_thing_each(capsys):
     assert len(seen) == len(LEARNED) - 1  # no two policies train the same network
     assert model_config("twostep", encoder="pointnet").encoder == "pointnet"
     assert tb_main(["--policies", "nope"]) == 2 and "nope" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ hostile input: refused before any step
+@pytest.mark.parametrize("flags, bad", [
+    (["--lr", "nan"], "--lr nan"), (["--lr", "inf"], "--lr inf"), (["--lr=-1e-3"], "--lr -0.001"),
+    (["--lr", "0"], "--lr 0"), (["--minutes", "nan"], "--minutes nan"), (["--minutes", "-1"], "--minutes -1"),
+    (["--batch", "0"], "--batch 0"), (["--steps", "-5"], "--steps -5"), (["--threads", "0"], "--threads 0"),
+    (["--max-steps", "0"], "--max-steps 0"), (["--name", "../x"], "--name '../x'"), (["--task", ","], "--task"),
+])
+def test_bad_numeric_flags_exit_2_before_training(flags, bad, tmp_path, capsys, monkeypatch):
+    import simassembly.train as tr
+
+    monkeypatch.setattr(tr, "load_dataset", lambda *a: pytest.fail("read data despite a bad flag"))
+    assert main(["--task", "bread", "--data", str(tmp_path), "--out", str(tmp_path / "o"), *flags]) == 2
+    err = capsys.readouterr().err
+    assert bad in err and not (tmp_path / "o").exists()
+
+
+def test_too_few_points_in_the_dataset_exits_2_before_training(data_dir, tmp_path, capsys, monkeypatch):
+    import simassembly.train as tr
+
+    monkeypatch.setattr(tr, "build_network", lambda *a: pytest.fail("built a network for unusable data"))
+    # the shipped network samples 256 points; the fixture's clouds have 128
+    assert main(["--task", "bread", "--data", str(data_dir), "--out", str(tmp_path / "o"), "--steps", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "128 points" in err and "256" in err and "--points 256" in err
+
+
+def test_a_batch_larger_than_the_data_is_refused(data_dir, tmp_path):
+    cfg = TrainConfig(tasks=("bread",), name="b", steps=1, batch=64, threads=1, model=TwoStepConfig.tiny())
+    with pytest.raises(ConfigError, match="--batch 64: the datasets give only 4 training samples"):
+        train(cfg, data_dir, tmp_path)
+
+
+def test_an_unwritable_out_exits_2_before_reading_data(tmp_path, capsys, monkeypatch):
+    import simassembly.train as tr
+
+    monkeypatch.setattr(tr, "load_dataset", lambda *a: pytest.fail("read data for an unwritable --out"))
+    # procfs refuses new files even to root (a chmod'ed folder would not stop root)
+    for out in ("/proc/self/policies", str(tmp_path / "f")):
+        (tmp_path / "f").write_text("a file, not a folder")
+        assert main(["--task", "bread", "--data", str(tmp_path), "--out", out]) == 2
+        assert f"--out {out}" in capsys.readouterr().err
+
+
+def test_resume_loads_weights_only_and_refuses_a_crafted_file(data_dir, tmp_path, capsys):
+    from simassembly.errors import CheckpointError
+
+    cfg = TrainConfig(tasks=("bread",), name="r", steps=2, batch=2, threads=1, save_every=1, model=TwoStepConfig.tiny())
+    train(cfg, data_dir, tmp_path)
+    info = train(replace(cfg, steps=3), data_dir, tmp_path)  # resumes the step-2 state, one more step
+    assert info["steps"] == 3 and "resumed" in capsys.readouterr().err
+
+    class Touch:
+        def __reduce__(self):
+            return (open, (str(tmp_path / "pwned"), "w"))
+
+    torch.save({"model": Touch()}, tmp_path / "r.ckpt.pt")
+    with pytest.raises(CheckpointError, match="resume file .*r.ckpt.pt is unsafe or corrupt"):
+        train(replace(cfg, steps=4), data_dir, tmp_path)
+    assert not (tmp_path / "pwned").exists()

@@ -26,8 +26,8 @@ def test_oracle_assembles(name):
 @pytest.mark.slow
 def test_same_seed_same_outcome_and_final_poses():
     task = get_task("cup")
-    a = run_trial(task, make_policy("noisy-oracle", pose_noise="5,3"), seed=2)
-    b = run_trial(task, make_policy("noisy-oracle", pose_noise="5,3"), seed=2)
+    a = run_trial(task, make_policy("noisy-oracle", options={"pose_noise": "5,3"}), seed=2)
+    b = run_trial(task, make_policy("noisy-oracle", options={"pose_noise": "5,3"}), seed=2)
     assert (a.success, a.failure) == (b.success, b.failure)
     assert np.array_equal(np.array(a.final_pose_a), np.array(b.final_pose_a))
     assert np.array_equal(np.array(a.final_pose_b), np.array(b.final_pose_b))
@@ -70,12 +70,12 @@ def test_unreachable_pose_is_a_named_failure():
 @pytest.mark.slow
 def test_noisy_oracle_error_has_the_stated_size_and_is_seeded_per_trial():
     task = get_task("plug")
-    r = run_trial(task, make_policy("noisy-oracle", pose_noise="30,20"), seed=3)
+    r = run_trial(task, make_policy("noisy-oracle", options={"pose_noise": "30,20"}), seed=3)
     # the centre moves by exactly 30 mm; a 20 deg turn stays 20 deg modulo the 180-deg symmetry
     for mm, deg in ((r.pred_err_a_mm, r.pred_err_a_deg), (r.pred_err_b_mm, r.pred_err_b_deg)):
         assert abs(mm - 30.0) < 1e-6 and abs(deg - 20.0) < 1e-6
     # a fresh policy object gives the same noise for the same trial seed
-    again = run_trial(task, make_policy("noisy-oracle", pose_noise="30,20"), seed=3)
+    again = run_trial(task, make_policy("noisy-oracle", options={"pose_noise": "30,20"}), seed=3)
     assert again.final_pose_a == r.final_pose_a
 
 
@@ -100,7 +100,7 @@ def test_cli_unknown_task_and_policy_exit_2(capsys):
 @pytest.mark.slow
 def test_cli_table_and_json(tmp_path, capsys):
     out = tmp_path / "r.json"
-    assert run_main(["--task", "bread", "--trials", "2", "--seed", "4", "--json", str(out)]) == 0
+    assert run_main(["--task", "bread", "--policy", "oracle", "--trials", "2", "--seed", "4", "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "success" in text and "95% lower bound" in text and "t_err[mm]" in text
     r = json.loads(out.read_text())

@@ -32,7 +32,10 @@ def tiny_checkpoint(tmp_path_factory):
 
 
 def test_policy_predicts_rigid_poses_from_arrays(tiny_checkpoint):
+    import hashlib
+
     policy = TwoByTwoPolicy(checkpoint=tiny_checkpoint)
+    assert policy.fingerprint == hashlib.sha256(tiny_checkpoint.read_bytes()).hexdigest()
     rng = np.random.default_rng(0)
     pred = policy.predict(rng.normal(size=(300, 3)) * 0.05, rng.normal(size=(500, 3)) * 0.05 + 0.4)
     for M in (pred.m_a, pred.m_b):
@@ -45,7 +48,8 @@ def test_policy_predicts_rigid_poses_from_arrays(tiny_checkpoint):
 def test_training_resumes_from_its_checkpoint(tiny_checkpoint):
     import torch
 
-    state = torch.load(tiny_checkpoint.with_name("tiny.ckpt.pt"), weights_only=False)
+    # the resume file holds tensors and plain data only: it loads without running any code
+    state = torch.load(tiny_checkpoint.with_name("tiny.ckpt.pt"), weights_only=True)
     assert state["step"] == 2 and "optim" in state and "rng" in state
 
 

@@ -63,7 +63,7 @@ def test_video_of_a_trial_without_ticks_is_a_still(tmp_path):
 @pytest.mark.slow
 def test_cli_video_files_and_render_timing(tmp_path, capsys):
     out, vids = tmp_path / "r.json", tmp_path / "vids"
-    assert run_main(["--task", "bread", "--trials", "1", "--seed", "1", "--json", str(out), "--video", str(vids),
+    assert run_main(["--task", "bread", "--policy", "oracle", "--trials", "1", "--seed", "1", "--json", str(out), "--video", str(vids),
                      "--video-size", "64x48", "--video-fps", "2", "--no-video-wrist"]) == 0
     assert "rendering" in capsys.readouterr().out
     assert [p.name for p in vids.iterdir()] == ["bread_oracle_seed1.mp4"]

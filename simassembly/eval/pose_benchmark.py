@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import SimAssemblyError
 from ..geometry import Symmetry
-from ..policies import make_policy
+from ..policies import PolicyOptions, make_policy
 from ..tasks import get_task
 from .datasets import build_dataset, check_digest, dataset_path, load_dataset
 from .metrics import pose_errors
@@ -53,12 +53,16 @@ def test_data(task_name: str, n_shapes: int, data_dir: Path) -> dict[str, np.nda
     return {k: v[:n_shapes] if v.ndim else v for k, v in data.items()}
 
 
-def measure(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, checkpoint: str | None = None) -> dict:
+def measure(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, checkpoint: str | None = None,
+            options: PolicyOptions | None = None) -> dict:
     """Pose errors of a learned policy on test shapes: ``{"full"|"cam": {"a"|"b"|"mean": {metric: value}}}``
     (metrics :data:`METRICS`, [m], [deg], [m^2]) plus ``latency_ms`` (median, max) and ``shapes``."""
     task = get_task(task_name)
     data = test_data(task.name, n_shapes, data_dir)
-    policy = make_policy(policy_name, task=task.name, checkpoint=checkpoint)
+    opts = dict(options or ())
+    if checkpoint:
+        opts["checkpoint"] = checkpoint
+    policy = make_policy(policy_name, task=task.name, options=opts)
     if policy.uses_ground_truth:
         raise SimAssemblyError(f"policy {policy_name!r} reads ground truth; the pose benchmark is for learned policies")
     syms = {o: _symmetries(data, o) for o in ("a", "b")}

@@ -8,15 +8,16 @@ rewritten (``eval/results.py``): an interrupted run keeps what finished.
 
 from __future__ import annotations
 
+import itertools
 import signal
 import sys
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from ..errors import SimAssemblyError
-from ..policies import make_policy
+from ..errors import ConfigError, PolicyError, SimAssemblyError
+from ..policies import PolicyOptions, make_policy
 from ..tasks import TaskSpec
 from .trial import TrialResult, failed_result, run_trial
 
@@ -27,18 +28,24 @@ if TYPE_CHECKING:
 MAX_WORKERS = 64
 
 
+ON_POLICY_ERROR = ("stop", "continue")
+
+
 @dataclass(frozen=True)
 class RunConfig:
+    """What one run asks for. ``policy`` is a policy spec (``policies/registry.py``) and ``policy_options``
+    its options as sorted (key, value) string pairs; both are part of what ``--resume`` must match."""
+
     task: str
-    policy: str = "oracle"
+    policy: str = "twobytwo"
+    policy_options: PolicyOptions = ()
     trials: int = 10
     seed: int = 0
     split: str = "test"
-    pose_noise: str = "30,20"
-    checkpoint: str | None = None
     json: str | None = None
     resume: bool = False
     workers: int = 1
+    on_policy_error: str = "stop"  # a policy_error trial stops the run ("stop") or the run goes on ("continue")
     video: str | None = None  # folder for one mp4 per trial
     video_camera: str = "cam_left"
     video_size: str = "320x240"  # of each view [px]
@@ -57,27 +64,30 @@ class TrialJob:
     """Everything a (possibly spawned) process needs to run one trial; picklable."""
 
     task: TaskSpec  # the spec as read once by the parent: workers never re-read the task file
-    policy: str
+    policy: str  # a policy spec
     seed: int
     split: str = "test"
-    pose_noise: str = "30,20"
+    policy_options: PolicyOptions = ()
     video: VideoSpec | None = None
-    checkpoint: str | None = None
 
 
-PolicyKey = tuple[str, str, str, str | None]  # policy, pose noise, task (learned policies load per task), checkpoint
+PolicyKey = tuple[str, PolicyOptions, str]  # spec, options, task (learned policies load per task)
 
 
 _WORKER_POLICIES: dict[PolicyKey, Policy] = {}  # a worker process builds each policy once
 
 
 def run_job(job: TrialJob, policies: dict[PolicyKey, Policy], on_tick: Callable | None = None) -> TrialResult:
-    """One trial, its policy from ``policies`` (built by make_policy on first use); a bug inside the
-    trial becomes an ``internal_error`` result so the other trials go on."""
+    """One trial, its policy from ``policies`` (built by make_policy on first use). A policy that fails
+    (:class:`PolicyError`) gives a ``policy_error`` result; a bug inside the trial an ``internal_error``
+    one; either way the other trials go on (the caller decides whether a policy error stops the run)."""
     task = job.task
-    key = (job.policy, job.pose_noise, task.name, job.checkpoint)
+    key = (job.policy, job.policy_options, task.name)
     if key not in policies:
-        policies[key] = make_policy(job.policy, pose_noise=job.pose_noise, task=task.name, checkpoint=job.checkpoint)
+        try:
+            policies[key] = make_policy(job.policy, task=task.name, options=job.policy_options)
+        except (PolicyError, ConfigError) as exc:  # e.g. a policy server that went away between trials
+            return failed_result(task, job.policy, job.seed, job.split, "policy_error", f"{type(exc).__name__}: {exc}")
     policy = policies[key]
     video = None
     if job.video is not None:
@@ -87,14 +97,16 @@ def run_job(job: TrialJob, policies: dict[PolicyKey, Policy], on_tick: Callable 
     ticks = [f for f in (video.on_tick if video else None, on_tick) if f is not None]
     tick = ticks[0] if len(ticks) == 1 else (lambda scene: [f(scene) for f in ticks]) if ticks else None
     try:
-        r = run_trial(task, policy, job.seed, split=job.split, on_tick=tick)
+        r = run_trial(task, policy, job.seed, split=job.split, on_tick=tick, policy_name=job.policy)
     except KeyboardInterrupt:
         if video:
             video.close()
         raise
+    except PolicyError as exc:
+        r = failed_result(task, job.policy, job.seed, job.split, "policy_error", str(exc))
     except Exception as exc:
         traceback.print_exc(file=sys.stderr)
-        r = failed_result(task, policy, job.seed, job.split, "internal_error", f"{type(exc).__name__}: {exc}")
+        r = failed_result(task, job.policy, job.seed, job.split, "internal_error", f"{type(exc).__name__}: {exc}")
     if video is not None:
         _finish_video(video, job, task, r)
     return r
@@ -139,32 +151,42 @@ def _terminate(pool) -> None:
     pool.shutdown(wait=False, cancel_futures=True)
 
 
-def execute_jobs(jobs: Sequence[TrialJob], workers: int, on_result: Callable[[TrialJob, TrialResult], None]) -> None:
+def _close_all(policies: dict[PolicyKey, Policy]) -> None:
+    for policy in policies.values():
+        try:
+            policy.close()
+        except Exception as exc:  # closing must not hide the run's own outcome
+            print(f"warning: closing policy {policy.name!r} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+
+
+def execute_jobs(jobs: Iterable[TrialJob], workers: int, on_result: Callable[[TrialJob, TrialResult], None]) -> None:
     """Run ``jobs`` serially (workers 1) or in ``workers`` spawned processes; ``on_result`` in the parent as each ends.
 
-    Raises KeyboardInterrupt (workers ended) or :class:`WorkerDiedError`; results already passed to
-    ``on_result`` are the caller's to keep.
+    ``jobs`` is consumed lazily (at most two per worker are queued), so memory does not grow with the
+    number of trials. Raises KeyboardInterrupt (workers ended), :class:`WorkerDiedError`, or whatever
+    ``on_result`` raises to stop the run; results already passed to ``on_result`` are the caller's to keep.
     """
-    if any(j.video is not None for j in jobs):
-        from ..sim.video import ensure_gl_backend
-
-        ensure_gl_backend()
-    if workers <= 1 or len(jobs) <= 1:
+    it = iter(jobs)
+    if workers <= 1:
         policies: dict[PolicyKey, Policy] = {}
-        for job in jobs:
-            on_result(job, run_job(job, policies))
+        try:
+            for job in it:
+                on_result(job, run_job(job, policies))
+        finally:
+            _close_all(policies)
         return
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn"),
-                               initializer=_worker_init)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_worker_init)
     try:
-        pending = {pool.submit(_worker_run, j): j for j in jobs}
+        pending = {}
+        for job in itertools.islice(it, 2 * workers):
+            pending[pool.submit(_worker_run, job)] = job
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in done:
+            for fut in sorted(done, key=lambda f: pending[f].seed):
                 job = pending.pop(fut)
                 try:
                     r = fut.result()
@@ -172,6 +194,8 @@ def execute_jobs(jobs: Sequence[TrialJob], workers: int, on_result: Callable[[Tr
                     lost = sorted(j.seed for j in [job, *pending.values()])
                     raise WorkerDiedError(f"a worker process died ({exc}); trials of seeds {lost} did not finish") from None
                 on_result(job, r)
+                for nxt in itertools.islice(it, 1):
+                    pending[pool.submit(_worker_run, nxt)] = nxt
     except BaseException:
         _terminate(pool)
         raise

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..control.executor import Executor, ExecutorConfig
 from ..control.planner import PlannerConfig, plan_assembly
-from ..errors import PlanningError
+from ..errors import PlanningError, PolicyError
 from ..families.base import ObjectPair
 from ..geometry import relative_pose_error
 from ..policies.base import GroundTruth, Policy, PosePrediction
@@ -54,11 +54,13 @@ class TrialResult:
         return asdict(self)
 
 
-def failed_result(task: TaskSpec, policy: Policy, seed: int, split: str, failure: str, detail: str) -> TrialResult:
-    """A trial that ended before there was a scene to measure (e.g. an internal error)."""
+def failed_result(task: TaskSpec, policy: Policy | str, seed: int, split: str, failure: str, detail: str,
+                  timings: dict[str, float] | None = None) -> TrialResult:
+    """A trial that ended before there was an outcome to measure (an internal error, a policy that failed)."""
     nan = float("nan")
-    return TrialResult(task=task.name, policy=policy.name, seed=seed, shape_seed=trial_shape_seed(task, seed, split),
-                       success=False, failure=failure, detail=detail, t_err_mm=nan, r_err_deg=nan)
+    name = policy if isinstance(policy, str) else policy.name
+    return TrialResult(task=task.name, policy=name, seed=seed, shape_seed=trial_shape_seed(task, seed, split),
+                       success=False, failure=failure, detail=detail, t_err_mm=nan, r_err_deg=nan, timings=dict(timings or {}))
 
 
 def trial_shape_seed(task: TaskSpec, seed: int, split: str = "test") -> int:
@@ -97,10 +99,25 @@ def ground_truth(scene: Scene) -> GroundTruth:
     return GroundTruth(Ta, Tb, Ta[:3, :3] @ scene.center_a_local + Ta[:3, 3], Tb[:3, :3] @ scene.center_b_local + Tb[:3, 3])
 
 
+def _call_policy(what: str, fn: Callable[[], object]) -> object:
+    """Run a policy's method; whatever goes wrong inside it is the policy's failure (:class:`PolicyError`)."""
+    try:
+        return fn()
+    except PolicyError:
+        raise
+    except Exception as exc:
+        raise PolicyError(f"{what} raised {type(exc).__name__}: {exc}") from exc
+
+
 def predict(setup: TrialSetup, policy: Policy) -> PosePrediction:
-    """Scan + predict: only the oracles are handed the truth; every other policy gets the camera clouds alone."""
+    """Scan + predict: only the oracles are handed the truth; every other policy gets the camera clouds alone.
+
+    Records ``timings["scan"]`` and ``timings["predict"]`` (the policy's latency, [s]; for a served policy
+    also ``timings["policy_server"]``, its compute time on the server). Raises :class:`PolicyError` when the
+    policy fails or returns something that is not a :class:`PosePrediction` of rigid transforms.
+    """
     t1 = time.perf_counter()
-    policy.reseed(setup.seed)
+    _call_policy("reseed", lambda: policy.reseed(setup.seed))
     if policy.uses_ground_truth:
         policy.observe_ground_truth(ground_truth(setup.scene))
         cloud_a = cloud_b = np.zeros((0, 3))
@@ -110,8 +127,13 @@ def predict(setup: TrialSetup, policy: Policy) -> PosePrediction:
         cloud_a, cloud_b = scan_clouds(setup.scene, rng=scan_rng(setup.seed))
     t2 = time.perf_counter()
     setup.timings["scan"] = t2 - t1
-    pred = policy.predict(cloud_a, cloud_b)
+    pred = _call_policy("predict", lambda: policy.predict(cloud_a, cloud_b))
     setup.timings["predict"] = time.perf_counter() - t2
+    server = getattr(policy, "last_server_s", None)
+    if isinstance(server, float):
+        setup.timings["policy_server"] = server
+    if not isinstance(pred, PosePrediction):
+        raise PolicyError(f"predict returned a {type(pred).__name__}, not a PosePrediction")
     return pred
 
 
@@ -163,8 +185,14 @@ def execute_prediction(setup: TrialSetup, policy_name: str, pred: PosePrediction
 def run_trial(task: TaskSpec, policy: Policy, seed: int, split: str = "test",
               planner_config: PlannerConfig | None = None, executor_config: ExecutorConfig | None = None,
               check_config: CheckConfig | None = None,
-              on_tick: Callable[[Scene], None] | None = None) -> TrialResult:
-    """One whole trial: build, scan, predict, plan, execute, settle, check."""
+              on_tick: Callable[[Scene], None] | None = None, policy_name: str | None = None) -> TrialResult:
+    """One whole trial: build, scan, predict, plan, execute, settle, check. A policy that fails ends the
+    trial as ``policy_error`` (an infrastructure failure: runs exclude it from success rates).
+    ``policy_name`` labels the result (default ``policy.name``; a run passes its policy spec)."""
+    name = policy_name or policy.name
     setup = setup_trial(task, seed, split)
-    pred = predict(setup, policy)
-    return execute_prediction(setup, policy.name, pred, planner_config, executor_config, check_config, on_tick)
+    try:
+        pred = predict(setup, policy)
+    except PolicyError as exc:
+        return failed_result(task, name, seed, split, "policy_error", str(exc), setup.timings)
+    return execute_prediction(setup, name, pred, planner_config, executor_config, check_config, on_tick)

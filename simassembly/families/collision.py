@@ -10,8 +10,11 @@ the hulls in ``$SIMASSEMBLY_CACHE/coacd/`` (default
 ``~/.cache/simassembly/coacd/``), one ``.npz`` per key: a SHA-256 of the
 mesh's float64 vertices, int64 faces, the CoACD parameters and version. The
 file is written to a temporary name and renamed into place (atomic), so
-concurrent runs never read a half-written file; an unreadable cache file is
-recomputed.
+concurrent runs never read a half-written file. The cache never fails a run:
+an entry that cannot be read or is inconsistent (garbage, a truncated file,
+counts that do not add up, face indices out of range) is recomputed and
+replaced, and a folder that cannot be written (read-only) is used read-only:
+hits load, a miss is computed and not stored, with one warning on stderr.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -45,12 +49,18 @@ def mesh_key(mesh: trimesh.Trimesh, **params: object) -> str:
     return h.hexdigest()
 
 
+_WARNED_READ_ONLY = False  # one warning per process, not one per mesh
+
+
 def _save(path: Path, parts: list[trimesh.Trimesh]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Store ``parts`` atomically; a folder that cannot be written only costs a warning (the result is not lost)."""
+    global _WARNED_READ_ONLY
     verts = [np.asarray(p.vertices, np.float64) for p in parts]
     faces = [np.asarray(p.faces, np.int64) for p in parts]
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix=".tmp")
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix=".tmp")
         with os.fdopen(fd, "wb") as f:
             np.savez(
                 f,
@@ -60,21 +70,39 @@ def _save(path: Path, parts: list[trimesh.Trimesh]) -> None:
                 n_faces=np.array([len(fc) for fc in faces], np.int64),
             )
         os.replace(tmp, path)
+    except OSError as exc:
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+        if not _WARNED_READ_ONLY:
+            _WARNED_READ_ONLY = True
+            print(f"warning: CoACD cache {path.parent} cannot be written ({exc.strerror or exc}); "
+                  "decompositions are computed but not stored", file=sys.stderr)
     except BaseException:
-        if os.path.exists(tmp):
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
         raise
 
 
 def _load(path: Path) -> list[trimesh.Trimesh] | None:
+    """The cached pieces, or None for a miss or an entry that is unreadable or inconsistent in any way."""
     try:
-        with np.load(path) as z:
-            v, f, nv, nf = z["vertices"], z["faces"], z["n_vertices"], z["n_faces"]
-    except (OSError, ValueError, KeyError, EOFError):
+        with np.load(path, allow_pickle=False) as z:
+            v, f, nv, nf = (np.asarray(z[k]) for k in ("vertices", "faces", "n_vertices", "n_faces"))
+    except Exception:  # zipfile, zlib, numpy and OS errors alike: a bad entry is a miss, never a failure
+        return None
+    ok = (v.ndim == 2 and v.shape[1] == 3 and v.dtype.kind == "f" and np.isfinite(v).all()
+          and f.ndim == 2 and f.shape[1] == 3 and f.dtype.kind in "iu"
+          and nv.ndim == 1 and nf.ndim == 1 and len(nv) == len(nf)
+          and nv.dtype.kind in "iu" and nf.dtype.kind in "iu" and (nv >= 0).all() and (nf >= 0).all()
+          and int(nv.sum()) == len(v) and int(nf.sum()) == len(f))
+    if not ok:
         return None
     parts, vo, fo = [], 0, 0
-    for a, b in zip(nv, nf, strict=False):
-        parts.append(trimesh.Trimesh(v[vo : vo + a], f[fo : fo + b], process=False))
+    for a, b in zip(nv.tolist(), nf.tolist(), strict=True):
+        faces = f[fo : fo + b]
+        if b and (faces.min() < 0 or faces.max() >= a):  # indices into this piece's own vertices
+            return None
+        parts.append(trimesh.Trimesh(v[vo : vo + a], faces, process=False))
         vo, fo = vo + a, fo + b
     return parts
 
@@ -96,10 +124,9 @@ def convex_parts(
         "seed": int(seed),
     }
     path = cache_dir() / f"{mesh_key(mesh, **params)}.npz"
-    if path.exists():
-        parts = _load(path)
-        if parts is not None:
-            return parts
+    parts = _load(path)  # a miss and a bad entry alike: recompute (and replace it)
+    if parts is not None:
+        return parts
     import coacd  # heavy: only when a decomposition is actually computed
 
     coacd.set_log_level("error")

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..data import policies_dir
-from ..errors import CheckpointError
+from ..errors import CheckpointError, ConfigError, UnknownNameError
 from .base import Policy, PosePrediction
 
 POLICY_ROOT = policies_dir()
@@ -61,29 +61,75 @@ def checkpoint_path(task: str | None, checkpoint: str | Path | None, folder: Pat
     return folder / f"{task}.pt"
 
 
+def expected_network(policy: str):
+    """The network a learned policy's checkpoints must hold, read from its spec's ``train_flags``
+    (the ``python -m simassembly.train`` defaults where a flag is absent)."""
+    import argparse
+    import shlex
+
+    from ..learning.checkpoints import NetworkKind
+
+    p = argparse.ArgumentParser(add_help=False)
+    p.add_argument("--arch", default="twostep")
+    p.add_argument("--encoder", default="vn_dgcnn")
+    p.add_argument("--single-scale", action="store_true")
+    p.add_argument("--joint", action="store_true")
+    flags, _ = p.parse_known_args(shlex.split(LEARNED[policy].train_flags))  # other flags do not change the network
+    if flags.arch != "twostep":
+        return NetworkKind(flags.arch)
+    return NetworkKind("twostep", encoder=flags.encoder, single_scale=flags.single_scale, joint=flags.joint)
+
+
 class LearnedPosePolicy(Policy):
-    """Any checkpoint of :mod:`simassembly.train` as a policy."""
+    """Any checkpoint of :mod:`simassembly.train` as a policy.
+
+    The checkpoint must hold the network the policy ``name`` is (its ``LEARNED`` spec's training flags: an
+    SE(3)-Assembly file is not ``twobytwo``) and, when ``task`` is given, must have been trained on that
+    task; else :class:`CheckpointError` names both what was asked and what the file is. ``fingerprint`` is
+    the SHA-256 (hex) of the checkpoint file's bytes, read once with the weights. ``threads``: torch CPU
+    threads, an integer >= 1.
+    """
 
     def __init__(self, name: str = "twobytwo", task: str | None = None, checkpoint: str | Path | None = None,
                  threads: int = 1):
+        if name not in LEARNED:
+            raise UnknownNameError("learned policy", name, LEARNED)
+        if isinstance(threads, bool) or not isinstance(threads, int | np.integer) or threads < 1:
+            raise ConfigError(f"threads={threads!r}: expected an integer >= 1")
+        if task is not None and (not isinstance(task, str) or not task):
+            raise ConfigError(f"task={task!r}: expected a task name")
         import torch
 
-        torch.set_num_threads(threads)  # 1 thread beats 2 on these shared CPUs (docs/design.md, "Learning")
+        torch.set_num_threads(int(threads))  # 1 thread beats 2 on these shared CPUs (docs/design.md, "Learning")
         self.name = name
-        folder = checkpoint_dir(name) if name in LEARNED else CHECKPOINT_DIR
-        self.path = checkpoint_path(task, checkpoint, folder)
-        from ..learning.checkpoints import load_network
+        self.path = checkpoint_path(task, checkpoint, checkpoint_dir(name))
+        from ..learning.checkpoints import checkpoint_tasks, network_kind, read_checkpoint
 
-        self.net, self.payload = load_network(self.path)
-        self.n_points = int(self.payload["model_config"]["n_points"])
-        layouts = self.payload.get("info", {}).get("layouts", {})
-        if task is not None and task in layouts:
+        payload, self.fingerprint = read_checkpoint(self.path)
+        kind, want = network_kind(payload, self.path), expected_network(name)
+        if kind != want:
+            raise CheckpointError(f"--policy {name} expects {want.describe()}, but checkpoint {self.path} "
+                                  f"holds {kind.describe()}; use the policy that matches the file, or a checkpoint "
+                                  f"from {checkpoint_dir(name)}")
+        tasks = checkpoint_tasks(payload)
+        layouts = payload.get("info", {}).get("layouts", {})
+        if task is not None:
+            if task not in tasks:
+                raise CheckpointError(f"--task {task}: checkpoint {self.path} was trained on "
+                                      f"{', '.join(tasks) or 'no recorded task'}, not on {task}")
+            if task not in layouts:
+                raise CheckpointError(f"checkpoint {self.path} has no symmetry layout for task {task!r}; "
+                                      f"it has layouts for: {', '.join(sorted(layouts)) or 'none'}")
             self.layout = layouts[task]
-        elif len(layouts) == 1:
+        elif len(layouts) == 1:  # no task asked: a single-task file is unambiguous
             self.layout = next(iter(layouts.values()))
         else:
-            raise CheckpointError(f"checkpoint {self.path} has no symmetry layout for task {task!r}; "
-                                  f"it covers: {', '.join(sorted(layouts)) or 'none'}")
+            raise CheckpointError(f"checkpoint {self.path} covers several tasks ({', '.join(sorted(layouts)) or 'none'}); "
+                                  "say which with --task")
+        from ..learning.checkpoints import network_from_payload
+
+        self.net, self.payload = network_from_payload(payload, self.path), payload
+        self.n_points = int(self.payload["model_config"]["n_points"])
 
     def _thin(self, cloud: np.ndarray) -> np.ndarray:
         from ..pointclouds import farthest_point_sample

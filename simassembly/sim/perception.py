@@ -7,6 +7,12 @@ cameras, drop statistical outliers (mean distance to the k nearest neighbours
 more than ``outlier_std`` standard deviations above the average) and resample
 to ``n_points`` (farthest-point sampling seeded by ``rng``, repeating points if
 too few were seen). The learned policies get these arrays and nothing else.
+An object hidden from every camera (the arm in front of it) has no cloud:
+:meth:`Scanner.scan` raises, :meth:`Scanner.scan_visible` returns ``None`` for
+it, for callers that must go on (the gymnasium environments). A renderer that
+cannot start or fails mid-render raises
+:class:`~simassembly.errors.InfrastructureError`: a fault of the machine, never a
+trial's result.
 
 Rendering needs an OpenGL backend; ``simassembly/__init__.py`` selects EGL when
 the user has not set ``MUJOCO_GL`` and there is no display.
@@ -21,6 +27,7 @@ import mujoco
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..errors import InfrastructureError, SimAssemblyError
 from ..pointclouds import farthest_point_sample
 from .scene import CAMERAS, Scene
 
@@ -72,8 +79,12 @@ class Scanner:
     def __init__(self, scene: Scene, config: CameraConfig | None = None):
         self.scene = scene
         self.cfg = config or CameraConfig()
-        self.renderer = mujoco.Renderer(scene.model, self.cfg.height, self.cfg.width)
         self.cam_ids = [scene.model.camera(name).id for name in self.cfg.cameras]
+        try:
+            self.renderer = mujoco.Renderer(scene.model, self.cfg.height, self.cfg.width)
+        except Exception as exc:  # no OpenGL context: the machine's fault (see .renderer.check_renderer)
+            raise InfrastructureError(f"perception: the offscreen renderer cannot start ({type(exc).__name__}: {exc}); "
+                                      "check MUJOCO_GL (egl, osmesa or glfw)") from exc
 
     def close(self) -> None:
         self.renderer.close()
@@ -83,13 +94,16 @@ class Scanner:
         s, r, cfg = self.scene, self.renderer, self.cfg
         pts_a, pts_b = [], []
         for cam in self.cam_ids:
-            r.update_scene(s.data, camera=cam)
-            r.enable_depth_rendering()
-            depth = r.render().astype(np.float64)
-            r.disable_depth_rendering()
-            r.enable_segmentation_rendering()
-            seg = r.render()
-            r.disable_segmentation_rendering()
+            try:
+                r.update_scene(s.data, camera=cam)
+                r.enable_depth_rendering()
+                depth = r.render().astype(np.float64)
+                r.disable_depth_rendering()
+                r.enable_segmentation_rendering()
+                seg = r.render()
+                r.disable_segmentation_rendering()
+            except Exception as exc:  # a GL fault mid-scan says nothing about the policy
+                raise InfrastructureError(f"perception: rendering camera {cam} failed: {type(exc).__name__}: {exc}") from exc
             ids, types = seg[..., 0], seg[..., 1]
             is_geom = types == int(mujoco.mjtObj.mjOBJ_GEOM)
             if cfg.depth_noise > 0:
@@ -103,14 +117,25 @@ class Scanner:
         cat = lambda xs: np.concatenate(xs) if xs else np.zeros((0, 3))  # noqa: E731
         return cat(pts_a), cat(pts_b)
 
-    def scan(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """(n_points,3) world-frame clouds of A and B [m]."""
+    def scan_visible(self, rng: np.random.Generator) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """(n_points,3) world-frame clouds of A and B [m]; ``None`` for an object no camera sees.
+
+        Draws from ``rng`` exactly as :meth:`scan` does when both objects are seen."""
         raw_a, raw_b = self.raw_clouds(rng)
-        out = []
+        out: list[np.ndarray | None] = []
         for raw in (raw_a, raw_b):
             clean = remove_outliers(raw, self.cfg.outlier_k, self.cfg.outlier_std)
-            out.append(farthest_point_sample(clean, self.cfg.n_points, rng))
+            out.append(farthest_point_sample(clean, self.cfg.n_points, rng) if len(clean) else None)
         return out[0], out[1]
+
+    def scan(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """(n_points,3) world-frame clouds of A and B [m]; raises when an object is hidden from every camera."""
+        ca, cb = self.scan_visible(rng)
+        hidden = [name for name, c in (("A", ca), ("B", cb)) if c is None]
+        if hidden:
+            raise SimAssemblyError(f"perception: object {' and '.join(hidden)} is not visible in any camera "
+                                   f"({', '.join(self.cfg.cameras)})")
+        return ca, cb
 
 
 def scan_clouds(scene: Scene, config: CameraConfig | None = None,

@@ -6,7 +6,12 @@ next frame time ``i / fps`` (so with 10 ms ticks and 20 fps every 5th tick is
 drawn) and streams frames to ffmpeg. The last ~1 s of frames is held back so
 that :meth:`TrialVideo.finish` can write the outcome and failure reason on it.
 
-Rendering only reads ``MjData``: the physics is the same with and without a video.
+Rendering only reads ``MjData``: the physics is the same with and without a video. A
+video that fails mid-trial (renderer, encoder or disk fault) stops recording and
+keeps the error; the trial goes on untouched and :meth:`TrialVideo.finish` raises
+an :class:`~simassembly.errors.InfrastructureError` naming the file, so a broken
+video is reported, never recorded as the trial's outcome. :func:`check_renderer`
+(from :mod:`.renderer`) is the preflight a front end runs before the first trial.
 The wrist view is a camera placed every frame at the gripper's ``tcp`` site
 (set on the rendered scene, not added to the model), offset to the side of the
 fingers and looking along the approach axis. ``MUJOCO_GL`` defaults to ``egl`` without a display.
@@ -22,7 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError, UnknownNameError
+from ..errors import ConfigError, InfrastructureError, UnknownNameError
+from ..outputs import check_output_dir
+from .renderer import BACKENDS, check_renderer  # noqa: F401  (the preflight lives with the renderer)
 
 MIN_SIZE, MAX_SIZE = 32, 4096  # [px] per side
 MAX_FPS = 240.0
@@ -75,6 +82,13 @@ def validate_fps(fps: float) -> None:
 def validate_camera(camera: str, valid: tuple[str, ...]) -> None:
     if camera not in valid:
         raise UnknownNameError("camera", camera, valid)
+
+
+def check_video_dir(directory: str | os.PathLike, flag: str = "--video") -> Path:
+    """The ``--video`` folder, checked before any trial (``simassembly.outputs.check_output_dir``): absent and
+    creatable, or a writable folder; a file, FIFO or device is refused with a ConfigError. A folder that already
+    holds videos is accepted (each trial's file is named by task, policy and seed). Returns it resolved."""
+    return check_output_dir(directory, flag, force=True)
 
 
 # ----------------------------------------------------------------------------- text
@@ -135,6 +149,7 @@ class TrialVideo:
         self._t0: float | None = None  # sim time [s] of the first tick
         self._held: deque[np.ndarray] = deque()
         self._hold = max(1, int(round(ANNOTATE_S * spec.fps)))
+        self.error: str | None = None  # the fault that stopped recording mid-trial, if any
 
     # -- rendering
     def _render(self, scene) -> np.ndarray:
@@ -183,6 +198,8 @@ class TrialVideo:
     def on_tick(self, scene) -> None:
         import time
 
+        if self.error is not None:
+            return
         t_sim = float(scene.data.time)
         if self._t0 is None:
             self._t0 = t_sim
@@ -190,7 +207,11 @@ class TrialVideo:
         if t + 1e-9 < self.n_frames / self.spec.fps:
             return
         w0 = time.perf_counter()
-        self._emit(self._label(self._render(scene), t))
+        try:
+            self._emit(self._label(self._render(scene), t))
+        except Exception as exc:  # a video fault must never reach the control loop: stop filming, keep the error
+            self.error = f"at t={t:.2f} s: {type(exc).__name__}: {exc}"
+            self._abort()
         self.render_time += time.perf_counter() - w0
 
     def finish(self, success: bool, failure: str | None, detail: str = "", scene=None) -> Path:
@@ -201,6 +222,9 @@ class TrialVideo:
         """
         import time
 
+        if self.error is not None:
+            self.close()
+            raise InfrastructureError(f"video {self.path} failed {self.error}; the trial itself ran unchanged")
         w0 = time.perf_counter()
         try:
             if self.n_frames == 0 and scene is not None:
@@ -214,15 +238,27 @@ class TrialVideo:
                 lines = [(f"FAIL: {failure or '?'}", (255, 80, 80))] + [(s, (255, 220, 200)) for s in _wrap(detail, cols)[:2]]
             while self._held:
                 self._write(draw_text(self._held.popleft(), lines, bottom=True))
+        except Exception as exc:  # renderer, encoder or disk: the machine's fault, reported apart from the trial
+            raise InfrastructureError(f"video {self.path} failed while finishing: {type(exc).__name__}: {exc}") from exc
         finally:
             self.close()
             self.render_time += time.perf_counter() - w0
         return self.path
 
+    def _abort(self) -> None:
+        """Drop the held frames and close everything, ignoring further faults (the first error is kept)."""
+        self._held.clear()
+        try:
+            self.close()
+        except Exception:
+            self._writer = self._renderer = None
+
     def close(self) -> None:
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        writer, renderer = self._writer, self._renderer
+        self._writer = self._renderer = None
+        try:
+            if writer is not None:
+                writer.close()
+        finally:
+            if renderer is not None:
+                renderer.close()

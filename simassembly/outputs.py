@@ -1,0 +1,206 @@
+"""Checks for where a command writes, made before it does any work: a bad path fails fast with exit 2.
+
+* :func:`check_output_file`: a file the command will write (and may replace atomically);
+* :func:`check_output_dir`: a folder it will fill;
+* :class:`ResultsLock`: an exclusive lock so that two runs never write the same results file.
+
+Every refusal is a :class:`~simassembly.errors.ConfigError` that names the flag, the path and what is
+wrong with it. Writability is probed by creating and removing a temporary file in the folder: the
+permission bits say nothing for root, and nothing for read-only mounts.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import stat
+import tempfile
+from pathlib import Path
+
+from .errors import ConfigError
+
+PROBE_PREFIX = ".simassembly-probe-"
+
+
+def _kind(mode: int) -> str:
+    """What a file of this ``st_mode`` is, in words."""
+    if stat.S_ISREG(mode):
+        return "a regular file"
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO (named pipe)"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    if stat.S_ISCHR(mode):
+        return "a character device"
+    if stat.S_ISBLK(mode):
+        return "a block device"
+    return "not a regular file"
+
+
+def _probe_folder(folder: Path, what: str, path: Path | str) -> None:
+    """Raise unless a file can be created (and removed) in ``folder``."""
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=PROBE_PREFIX)
+    except OSError as exc:
+        raise ConfigError(f"{what} {path}: cannot write in the folder {folder} ({exc.strerror or exc})") from exc
+    os.close(fd)
+    try:
+        os.unlink(tmp)
+    except OSError:
+        pass  # the folder took a file: writable is what was asked
+
+
+def _check_creatable(path: Path, what: str, shown: Path | str) -> None:
+    """``path`` does not exist: its nearest existing ancestor must be a folder we can write in."""
+    anc = path.parent
+    while True:
+        try:
+            st = anc.stat()
+            break
+        except (FileNotFoundError, NotADirectoryError):
+            if anc.parent == anc:
+                raise ConfigError(f"{what} {shown}: none of its parent folders exists") from None
+            anc = anc.parent
+        except OSError as exc:
+            raise ConfigError(f"{what} {shown}: cannot inspect {anc} ({exc.strerror or exc})") from exc
+    if not stat.S_ISDIR(st.st_mode):
+        raise ConfigError(f"{what} {shown}: {anc} is {_kind(st.st_mode)}, not a folder")
+    _probe_folder(anc, what, shown)
+
+
+def _resolve(path: Path, what: str) -> Path:
+    """``path`` with symbolic links followed (a dangling link resolves to the absent target)."""
+    try:
+        return Path(os.path.realpath(path, strict=False))
+    except OSError as exc:  # a symlink loop
+        raise ConfigError(f"{what} {path}: cannot resolve the path ({exc.strerror or exc})") from exc
+
+
+def check_output_file(path: str | os.PathLike, what: str) -> Path:
+    """Check that the command may write the file ``path``; return the path to write.
+
+    Accepted: an absent path whose folder exists and is writable (or can be created: the nearest
+    existing ancestor is a writable folder), or a regular file that can be opened for writing and whose
+    folder is writable (an atomic write replaces it by a rename there). A symbolic link is followed and
+    its target checked the same way; the *resolved* path is returned so that the caller writes through
+    the link instead of replacing it with a plain file. A folder, a FIFO, a socket or a device is refused
+    with a :class:`ConfigError` naming the path and what it is. Nothing is created or changed.
+    """
+    given = Path(path)
+    if str(path) == "":
+        raise ConfigError(f"{what}: the path is empty")
+    target = _resolve(given, what)
+    shown = given if target == given.absolute() else f"{given} (-> {target})"
+    try:
+        st = target.stat()
+    except (FileNotFoundError, NotADirectoryError):  # absent, or under a file: the ancestors say which
+        _check_creatable(target, what, shown)
+        return target
+    except OSError as exc:
+        raise ConfigError(f"{what} {shown}: cannot inspect it ({exc.strerror or exc})") from exc
+    if not stat.S_ISREG(st.st_mode):
+        raise ConfigError(f"{what} {shown}: is {_kind(st.st_mode)}, not a regular file that can be written")
+    # open without O_TRUNC: proves write access (also on read-only mounts) and changes nothing
+    try:
+        os.close(os.open(target, os.O_WRONLY | getattr(os, "O_NONBLOCK", 0)))
+    except OSError as exc:
+        raise ConfigError(f"{what} {shown}: the file cannot be written ({exc.strerror or exc})") from exc
+    _probe_folder(target.parent, what, shown)
+    return target
+
+
+def check_output_dir(path: str | os.PathLike, what: str, force: bool = False) -> Path:
+    """Check that the command may fill the folder ``path``; return it with symbolic links resolved.
+
+    Accepted: an absent path that can be created (the nearest existing ancestor is a writable folder), an
+    empty writable folder, or a non-empty writable folder when ``force`` is set (the refusal names
+    ``--force``: files in it may be overwritten). A file, FIFO, socket or device is refused with a
+    :class:`ConfigError`. Nothing is created or changed.
+    """
+    given = Path(path)
+    if str(path) == "":
+        raise ConfigError(f"{what}: the path is empty")
+    target = _resolve(given, what)
+    shown = given if target == given.absolute() else f"{given} (-> {target})"
+    try:
+        st = target.stat()
+    except (FileNotFoundError, NotADirectoryError):  # absent, or under a file: the ancestors say which
+        _check_creatable(target, what, shown)
+        return target
+    except OSError as exc:
+        raise ConfigError(f"{what} {shown}: cannot inspect it ({exc.strerror or exc})") from exc
+    if not stat.S_ISDIR(st.st_mode):
+        raise ConfigError(f"{what} {shown}: is {_kind(st.st_mode)}, not a folder")
+    _probe_folder(target, what, shown)
+    if not force:
+        entries = sorted(p.name for p in target.iterdir())
+        if entries:
+            listed = ", ".join(entries[:5]) + (", ..." if len(entries) > 5 else "")
+            raise ConfigError(f"{what} {shown}: the folder is not empty ({len(entries)} entries: {listed}); "
+                              "pass --force to write into it anyway (files of the same name are replaced)")
+    return target
+
+
+class ResultsLock:
+    """Exclusive, non-blocking lock on ``<path>.lock`` while a command writes the results file ``path``.
+
+    ``with ResultsLock(path): ...`` refuses (:class:`ConfigError` naming the file) when another process
+    holds the lock. The lock is an ``fcntl.flock`` on the lock file, so the kernel drops it when the
+    process ends, crash or kill included; a lock file left behind by a dead process is simply reused.
+    ``path`` is resolved first, so two symbolic links to one file share one lock. The lock file is
+    removed on a clean exit. Locking a file already locked by this same process also refuses.
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(os.path.realpath(path))
+        self.lock_path = Path(f"{self.path}.lock")
+        self._fd: int | None = None
+
+    def acquire(self) -> ResultsLock:
+        import fcntl
+
+        if self._fd is not None:
+            raise ConfigError(f"{self.path}: this lock is already held")
+        self.lock_path.parent.mkdir(parents=True, exist_ok=True)
+        while True:
+            try:
+                fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise ConfigError(f"{self.path}: cannot create its lock file {self.lock_path} "
+                                  f"({exc.strerror or exc})") from exc
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                os.close(fd)
+                if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                    raise ConfigError(f"{self.path}: another run is writing this results file "
+                                      f"(its lock {self.lock_path} is held); wait for it to finish "
+                                      "or write to another file") from None
+                raise ConfigError(f"{self.path}: cannot lock {self.lock_path} ({exc.strerror or exc})") from exc
+            # the holder we waited on may have removed the file it locked: lock the file now at the path
+            try:
+                same = os.stat(self.lock_path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self._fd = fd
+                return self
+            os.close(fd)
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        try:
+            os.unlink(self.lock_path)  # while still held, so no one can lock the old file and then lose it
+        except OSError:
+            pass
+        os.close(self._fd)  # closing drops the flock
+        self._fd = None
+
+    def __enter__(self) -> ResultsLock:
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
