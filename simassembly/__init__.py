@@ -7,4 +7,13 @@ import os as _os
 if "MUJOCO_GL" not in _os.environ and not _os.environ.get("DISPLAY"):
     _os.environ["MUJOCO_GL"] = "egl"
 
+#: A MUJOCO_GL value MuJoCo would refuse at import (it raises before any front end could say why).
+#: It is set aside here and refused by every command's preflight (``sim/renderer.check_gl_env``), which
+#: names it and the valid choices; nothing renders with the stand-in.
+MUJOCO_GL_REJECTED: str | None = None
+if _os.environ.get("MUJOCO_GL", "").strip().lower() not in ("", "egl", "osmesa", "glfw", "glx", "disable", "disabled",
+                                                           "off", "false", "0"):
+    MUJOCO_GL_REJECTED = _os.environ["MUJOCO_GL"]
+    _os.environ["MUJOCO_GL"] = "egl"
+
 __version__ = "0.1.0"

@@ -39,11 +39,13 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import ConfigError, PolicyError, SimAssemblyError
+from .errors import ConfigError, InfrastructureError, PolicyError, SimAssemblyError
 from .eval.results import INFRASTRUCTURE_FAILURES, success_lower_bound, task_file_digest, write_json_atomic
 from .eval.runner import MAX_WORKERS, TrialJob, execute_jobs
 from .eval.trial import TrialResult
+from .outputs import check_output_dir
 from .policies import PolicyOptions, check_policy_spec, make_policy, parse_policy_options
+from .sim.renderer import check_gl_env, check_renderer
 from .tasks import get_task
 
 DEFAULT_OUT = Path("results/compare")
@@ -476,11 +478,18 @@ def main(argv: list[str] | None = None) -> int:
         if bad:
             raise ConfigError(f"--recompute {','.join(sorted(bad))}: valid: {', '.join(RECOMPUTE_CHOICES)}")
         entries = choose_policies(a.policies, tasks, a.policy_opt)
+        check_output_dir(a.out, "--out", force=True)  # rewritten in place: its cache is what a rerun reuses
+        check_gl_env(rendering=False)
+        if any(e.spec not in ("oracle", "noisy-oracle") for e in entries):
+            check_renderer()
         cache = Cache(a.out / "cache")
         t0 = time.perf_counter()
         robot, robot_ran = run_robot(entries, tasks, a.seed, a.trials, a.workers, cache, recompute & {"robot", "all"} != set())
         pose, pose_ran = ({}, 0) if a.no_pose else run_pose(entries, tasks, a.shapes, a.data, cache,
                                                            recompute & {"pose", "all"} != set())
+    except InfrastructureError as exc:
+        print(f"error: the machine failed, not a policy ({exc}); finished trials are cached", file=sys.stderr)
+        return 1
     except PolicyError as exc:
         print(f"error: a policy failed, so no table was written ({exc}); the finished trials are cached, "
               "rerun the same command to go on", file=sys.stderr)

@@ -33,11 +33,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .data import success_baseline
-from .errors import ConfigError, SimAssemblyError, UnknownNameError
+from .errors import ConfigError, InfrastructureError, SimAssemblyError, UnknownNameError
 from .eval.results import INFRASTRUCTURE_FAILURES, write_json_atomic
 from .eval.runner import MAX_WORKERS, TrialJob, WorkerDiedError, execute_jobs
 from .eval.trial import TrialResult
+from .outputs import check_output_file
 from .policies import PolicyOptions, check_policy_spec, make_policy, options_tuple
+from .sim.renderer import check_gl_env, check_renderer
 from .tasks import get_task, task_names
 
 DEFAULT_BASELINE = success_baseline()
@@ -207,9 +209,16 @@ def main(argv: list[str] | None = None) -> int:
         rows = load_baseline(a.baseline, _names(a.policies), _names(a.tasks))
         if not rows:
             raise ConfigError(f"{a.baseline}: no (policy, task) entries to run")
+        # outputs and the renderer are checked before the gate runs, so a pass is never followed by a crash
+        json_path = check_output_file(a.json, "--json") if a.json else None
+        if a.update:
+            check_output_file(a.baseline, "--update (the baseline file)")
+        check_gl_env(rendering=False)
+        if any(r.spec not in ("oracle", "noisy-oracle") for r in rows):
+            check_renderer()
         t0 = time.perf_counter()
         run_gate(rows, a.workers)
-    except WorkerDiedError as exc:
+    except (WorkerDiedError, InfrastructureError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     except SimAssemblyError as exc:
@@ -223,8 +232,8 @@ def main(argv: list[str] | None = None) -> int:
     n = sum(r.trials for r in rows)
     print(f"\n{len(rows) - len(failed)}/{len(rows)} rows pass, {n} trials in {time.perf_counter() - t0:.0f} s "
           f"({a.workers} workers): {'FAILED' if failed else 'passed'}")
-    if a.json:
-        write_json_atomic(a.json, {"baseline": str(a.baseline), "passed": not failed, "rows": [
+    if json_path is not None:
+        write_json_atomic(json_path, {"baseline": str(a.baseline), "passed": not failed, "rows": [
             {"task": r.task, "policy": r.policy, "seed": r.seed, "trials": r.trials, "baseline": r.baseline,
              "now": r.now, "tolerance": r.tolerance, "verdict": r.verdict, "trials_detail": [x.to_json() for x in r.results]}
             for r in rows]})

@@ -33,11 +33,14 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from .errors import ConfigError, SimAssemblyError, UnknownNameError
+from .errors import ConfigError, InfrastructureError, SimAssemblyError, UnknownNameError
 from .eval.results import INFRASTRUCTURE_FAILURES, counted, format_table, load_results, summarize, task_file_digest, write_json_atomic
 from .eval.runner import MAX_WORKERS, ON_POLICY_ERROR, RunConfig, TrialJob, WorkerDiedError, execute_jobs
 from .eval.trial import SPLITS, TrialResult
+from .outputs import ResultsLock, check_output_file
 from .policies import make_policy, parse_policy_options, policy_choices
+from .sim.renderer import check_gl_env, check_renderer
+from .sim.video import check_video_dir
 from .tasks import get_task, task_names
 
 EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_FAILED = 2, 130, 1
@@ -123,27 +126,45 @@ def video_spec(v: dict):
 # ----------------------------------------------------------------------------- main
 def main(argv: list[str] | None = None) -> int:
     raw_cfg, video = parse_args(argv)
-    policy = None
+    policy, lock = None, None
     try:
         cfg, vspec = validate(raw_cfg, video)
         task = get_task(cfg.task)
         policy = make_policy(cfg.policy, task=cfg.task, options=cfg.policy_options)  # fails before any trial
+        # rendering faults are the machine's, not results: the scan (any policy but the oracles) and the videos
+        # need the offscreen renderer, so it is started once now
+        check_gl_env(rendering=False)
+        if vspec is not None or not policy.uses_ground_truth:
+            check_renderer()
+        json_path = check_output_file(cfg.json, "--json") if cfg.json else None  # a link is written through
         if vspec is not None:
-            from .sim.video import ensure_gl_backend
-
-            ensure_gl_backend()
+            check_video_dir(vspec.directory)
         sha = task_file_digest(task)
         fingerprint = policy.fingerprint
-        done = load_results(Path(cfg.json), cfg, sha, fingerprint) if cfg.resume else []
+        if json_path is not None:
+            lock = ResultsLock(json_path).acquire()  # a second run writing this file is refused
+        done = load_results(json_path, cfg, sha, fingerprint) if cfg.resume else []
     except SimAssemblyError as exc:
+        if lock is not None:
+            lock.release()
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     finally:
         if policy is not None:
             policy.close()  # the trials build their own (in each worker)
+    try:
+        return _run(cfg, task, vspec, json_path, done, sha, fingerprint)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _run(cfg: RunConfig, task, vspec, json_path: Path | None, done: list[TrialResult], sha: str | None,
+         fingerprint: str | None) -> int:
+    """The trials of a validated run; results rewritten into ``json_path`` after each one."""
     from tqdm import tqdm
 
-    if cfg.json and not cfg.resume and Path(cfg.json).exists():
+    if json_path is not None and not cfg.resume and json_path.exists():
         print(f"note: overwriting {cfg.json} (use --resume to continue it)", file=sys.stderr)
     have = {r.seed for r in done}
     jobs = (TrialJob(task, cfg.policy, s, cfg.split, cfg.policy_options, vspec)
@@ -159,24 +180,25 @@ def main(argv: list[str] | None = None) -> int:
         bar.update(1)
         scored = counted(results)
         bar.set_postfix_str(f"{sum(x.success for x in scored)}/{len(scored)} ok")
-        if cfg.json:
-            write_json_atomic(Path(cfg.json), summarize(cfg, results, sha, fingerprint))
+        if json_path is not None:
+            write_json_atomic(json_path, summarize(cfg, results, sha, fingerprint))
         if r.failure in INFRASTRUCTURE_FAILURES and cfg.on_policy_error == "stop":
             raise PolicyStopped(f"seed {r.seed}: {r.failure}: {r.detail}")
 
-    if cfg.json and len(done) == cfg.trials:
-        write_json_atomic(Path(cfg.json), summarize(cfg, results, sha, fingerprint))
+    if json_path is not None and len(done) == cfg.trials:
+        write_json_atomic(json_path, summarize(cfg, results, sha, fingerprint))
     try:
         execute_jobs(jobs, cfg.workers, record)
     except OSError as exc:  # e.g. the results file's folder is not writable
         bar.close()
         print(f"\nerror: cannot write results: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    except (KeyboardInterrupt, WorkerDiedError, PolicyStopped) as exc:
+    except (KeyboardInterrupt, WorkerDiedError, PolicyStopped, InfrastructureError) as exc:
         bar.close()
         kept = f" and kept in {cfg.json}; continue with the same command plus --resume" if cfg.json else " (no --json: not kept)"
         why = ("interrupted" if isinstance(exc, KeyboardInterrupt) else
                f"stopped: the policy failed ({exc}); --on-policy-error continue would go on" if isinstance(exc, PolicyStopped)
+               else f"stopped: the machine failed, not the robot ({exc})" if isinstance(exc, InfrastructureError)
                else f"error: {exc}")
         n_done = len(counted(results))
         print(f"\n{why}: {n_done} of {cfg.trials} trials finished{kept}", file=sys.stderr)

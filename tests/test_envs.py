@@ -49,12 +49,13 @@ def test_pose_env_with_true_poses_succeeds_and_seeding_repeats():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("env_id", env_ids())
-def test_200_random_action_steps(env_id):
-    """Random actions (each pose-level step is a whole trial): no exception, every observation in its space."""
+def test_random_action_rollouts_stay_in_their_spaces(env_id):
+    """Random actions: no exception, every observation in its space. 200 steps of a joint env; a pose-level
+    step is a whole robot trial (0.6-1.6 s here), so the pose envs take 50, which keeps CI near 20 minutes."""
     env = gym.make(env_id, n_points=32)
     env.action_space.seed(0)
     obs, _ = env.reset(seed=0)
-    for i in range(200):
+    for i in range(200 if "Joint" in env_id else 50):
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
         assert env.observation_space.contains(obs), (i, info)
         assert np.isfinite(reward) and isinstance(info["is_success"], bool)

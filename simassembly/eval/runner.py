@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from ..errors import ConfigError, PolicyError, SimAssemblyError
+from ..errors import ConfigError, InfrastructureError, PolicyError, SimAssemblyError
 from ..policies import PolicyOptions, make_policy
 from ..tasks import TaskSpec
 from .trial import TrialResult, failed_result, run_trial
@@ -104,6 +104,10 @@ def run_job(job: TrialJob, policies: dict[PolicyKey, Policy], on_tick: Callable 
         raise
     except PolicyError as exc:
         r = failed_result(task, job.policy, job.seed, job.split, "policy_error", str(exc))
+    except InfrastructureError:  # the renderer or the disk failed: not a result, the run stops
+        if video:
+            video.close()
+        raise
     except Exception as exc:
         traceback.print_exc(file=sys.stderr)
         r = failed_result(task, job.policy, job.seed, job.split, "internal_error", f"{type(exc).__name__}: {exc}")

@@ -41,6 +41,10 @@ def check_gl_env(rendering: bool = True) -> str:
     Returns the value ("" when unset); :class:`~simassembly.errors.ConfigError` names a bad one and the valid
     choices. ``rendering=False``: a command that imports mujoco but never renders accepts "disabled" too.
     """
+    import simassembly
+
+    if simassembly.MUJOCO_GL_REJECTED is not None:  # set aside at import: MuJoCo itself would have raised
+        raise ConfigError(f"MUJOCO_GL={simassembly.MUJOCO_GL_REJECTED!r} is not a rendering backend; {_HINT}")
     backend = gl_backend()
     if backend in _DISABLED:
         if rendering:
