@@ -105,6 +105,12 @@ class LearnedPosePolicy(Policy):
         self.path = checkpoint_path(task, checkpoint, checkpoint_dir(name))
         from ..learning.checkpoints import checkpoint_tasks, network_kind, read_checkpoint
 
+        if checkpoint is None and task is not None and not self.path.exists():  # a task nobody trained this policy on
+            trained = sorted(q.stem for q in self.path.parent.glob("*.pt") if not q.name.endswith(".ckpt.pt"))
+            raise CheckpointError(f"policy {name!r} has no checkpoint for task {task!r} (it has: {', '.join(trained) or 'none'}); "
+                                  f"train one (python -m simassembly.train --task {task} {LEARNED[name].train_flags}".rstrip()
+                                  + "), give --checkpoint PATH, or measure the pipeline's ceiling with --policy oracle")
+
         payload, self.fingerprint = read_checkpoint(self.path)
         kind, want = network_kind(payload, self.path), expected_network(name)
         if kind != want:
