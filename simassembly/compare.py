@@ -42,6 +42,7 @@ from pathlib import Path
 from .errors import ConfigError, InfrastructureError, PolicyError, SimAssemblyError
 from .eval.results import INFRASTRUCTURE_FAILURES, success_lower_bound, task_file_digest, write_json_atomic
 from .eval.runner import MAX_WORKERS, TrialJob, execute_jobs
+from .eval.stages import STAGES, stage_counts
 from .eval.trial import TrialResult
 from .outputs import check_output_dir
 from .policies import PolicyOptions, check_policy_spec, make_policy, parse_policy_options
@@ -298,8 +299,15 @@ def robot_rows(robot: dict, policies: list[str], tasks: list[str]) -> list[dict]
         n = sum(len(v) for v in per.values())
         rows.append({"policy": pol, **{t: sum(r.success for r in per[t]) for t in tasks}, "successes": k, "trials": n,
                      "overall_pct": 100.0 * k / n, "lower95_pct": 100.0 * success_lower_bound(k, n),
-                     "failures": "; ".join(f"{t}: {_reasons(per[t])}" for t in tasks if _reasons(per[t]))})
+                     "failures": "; ".join(f"{t}: {_reasons(per[t])}" for t in tasks if _reasons(per[t])),
+                     **{f"stage_{s}": c for s, c in stage_counts(r.stage for v in per.values() for r in v).items()}})
     return rows
+
+
+def _stage_breakdown(row: dict) -> str:
+    """The nonzero furthest-stage counts of a robot row, in stage order: "assembled x7, released x2, ..."."""
+    counts = [(s, row.get(f"stage_{s}", 0)) for s in reversed(STAGES)]
+    return ", ".join(f"{s} x{c}" for s, c in counts if c) or "none"
 
 
 def robot_markdown(rows: list[dict], tasks: list[str], trials: int, descriptions: dict[str, str]) -> str:
@@ -316,6 +324,8 @@ def robot_markdown(rows: list[dict], tasks: list[str], trials: int, descriptions
     lines += ["", "Policies: " + "; ".join(f"`{p}` {descriptions.get(p, '')}".rstrip() for p in [r["policy"] for r in rows]) + ".",
               "", "Failure reasons:", ""]
     lines += [f"- `{r['policy']}`: {r['failures'] or 'none'}" for r in rows]
+    lines += ["", "Furthest stage reached (trials per stage, all tasks; " + " < ".join(STAGES) + "):", ""]
+    lines += [f"- `{r['policy']}`: {_stage_breakdown(r)}" for r in rows]
     return "\n".join(lines)
 
 

@@ -195,6 +195,11 @@ def _run(cfg: RunConfig, task, vspec, json_path: Path | None, done: list[TrialRe
         return EXIT_FAILED
     except (KeyboardInterrupt, WorkerDiedError, PolicyStopped, InfrastructureError) as exc:
         bar.close()
+        if json_path is not None:  # an interrupt can land between a trial's end and its write: keep every one
+            try:
+                write_json_atomic(json_path, summarize(cfg, results, sha, fingerprint))
+            except OSError as write_exc:
+                print(f"\nerror: cannot write results: {write_exc}", file=sys.stderr)
         kept = f" and kept in {cfg.json}; continue with the same command plus --resume" if cfg.json else " (no --json: not kept)"
         why = ("interrupted" if isinstance(exc, KeyboardInterrupt) else
                f"stopped: the policy failed ({exc}); --on-policy-error continue would go on" if isinstance(exc, PolicyStopped)

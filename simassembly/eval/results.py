@@ -22,6 +22,7 @@ from ..errors import ConfigError
 from ..policies import options_tuple
 from ..tasks import TaskSpec
 from .runner import RunConfig
+from .stages import STAGES, Stage
 from .trial import TrialResult
 
 # Keys of the results file's "config" that must match for --resume (the rest: how, not what, was run).
@@ -95,14 +96,14 @@ def summarize(cfg: RunConfig, results: list[TrialResult], task_sha256: str | Non
 
 def format_table(results: list[TrialResult]) -> str:
     head = (f"{'trial':>5} {'seed':>5} {'shape':>6} {'outcome':<8} {'failure':<22} {'t_err[mm]':>9} {'r_err[deg]':>10} "
-            f"{'policy[ms]':>10} {'time[s]':>7}")
+            f"{'stage':<9} {'policy[ms]':>10} {'time[s]':>7}")
     lines = [head, "-" * len(head)]
     for i, r in enumerate(results):
         total = sum(r.timings.values())
         outcome = "success" if r.success else "INFRA" if r.failure in INFRASTRUCTURE_FAILURES else "FAIL"
         latency = f"{1000 * r.timings['predict']:>10.0f}" if "predict" in r.timings else f"{'-':>10}"
         lines.append(f"{i:>5} {r.seed:>5} {r.shape_seed:>6} {outcome:<8} "
-                     f"{(r.failure or '-'):<22} {r.t_err_mm:>9.1f} {r.r_err_deg:>10.1f} {latency} {total:>7.1f}")
+                     f"{(r.failure or '-'):<22} {r.t_err_mm:>9.1f} {r.r_err_deg:>10.1f} {r.stage:<9} {latency} {total:>7.1f}")
     return "\n".join(lines)
 
 
@@ -167,6 +168,12 @@ def trial_from_json(t: object, where: str) -> TrialResult:
     for key in ("final_pose_a", "final_pose_b"):
         if key in t and not _pose_ok(t[key]):
             raise bad(key, "a 4x4 list of finite numbers or null")
+    if "stage" in t:  # files of earlier versions have none: the default
+        if t["stage"] not in STAGES:
+            raise bad("stage", f"one of {', '.join(STAGES)}")
+        if (t["stage"] == Stage.ASSEMBLED) != t["success"]:
+            raise ConfigError(f"{where}: success = {t['success']} with stage = {t['stage']!r}: "
+                              "a trial is assembled iff it succeeds")
     rest = {k: v for k, v in t.items() if k not in values and k != "timings"}
     return TrialResult(**rest, **values, timings={k: float(v) for k, v in timings.items()})
 

@@ -24,6 +24,7 @@ from ..seeding import scan_rng, shape_seed_for_trial, trial_rng
 from ..sim.scene import Scene, build_scene
 from ..tasks import TaskSpec
 from .checks import CheckConfig, check_trial
+from .stages import Stage, trial_stage
 
 SPLITS = ("test", "train")
 
@@ -49,6 +50,7 @@ class TrialResult:
     timings: dict[str, float] = field(default_factory=dict)
     final_pose_a: list[list[float]] | None = None
     final_pose_b: list[list[float]] | None = None
+    stage: str = Stage.NONE.value  # furthest stage reached (eval.stages.STAGES); "assembled" iff success
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -161,7 +163,7 @@ def execute_prediction(setup: TrialSetup, policy_name: str, pred: PosePrediction
         plan = plan_assembly(task, pair, pred.T_world_a, pred.T_world_b, q_start, planner_config)
     except PlanningError as exc:
         timings["plan"] = time.perf_counter() - t2
-        return result(False, exc.reason, str(exc))
+        return result(False, exc.reason, str(exc), stage=Stage.NONE.value)
     timings["plan"] = time.perf_counter() - t2
 
     t3 = time.perf_counter()
@@ -173,13 +175,15 @@ def execute_prediction(setup: TrialSetup, policy_name: str, pred: PosePrediction
             run.failure, run.detail = "unstable", f"{bad} while settling"
     timings["simulate"] = time.perf_counter() - t3
     if run.failure is not None:
-        return result(False, run.failure, run.detail, sim_time=ex.sim_time)
+        stage = trial_stage(run.phases_done, checked=False)
+        return result(False, run.failure, run.detail, sim_time=ex.sim_time, stage=stage.value)
 
     t4 = time.perf_counter()
     chk = check_trial(scene, plan.grasp_width, check_config)
     timings["check"] = time.perf_counter() - t4
     detail = "; ".join(x for x in (chk.detail, *run.notes) if x)
-    return result(chk.success, chk.failure, detail, sim_time=ex.sim_time)
+    stage = trial_stage(run.phases_done, checked=True, check_failure=chk.failure, success=chk.success)
+    return result(chk.success, chk.failure, detail, sim_time=ex.sim_time, stage=stage.value)
 
 
 def run_trial(task: TaskSpec, policy: Policy, seed: int, split: str = "test",

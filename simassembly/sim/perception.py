@@ -20,7 +20,9 @@ the user has not set ``MUJOCO_GL`` and there is no display.
 
 from __future__ import annotations
 
+import atexit
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import mujoco
@@ -73,21 +75,58 @@ def remove_outliers(points: np.ndarray, k: int, n_std: float) -> np.ndarray:
     return points[keep]
 
 
+_RENDERERS: OrderedDict[tuple[int, int, int], tuple[mujoco.MjModel, mujoco.Renderer]] = OrderedDict()
+_MAX_RENDERERS = 2  # render contexts kept (each holds its model's meshes on the GPU)
+
+
+def shared_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
+    """The process's renderer of ``model`` at ``width`` x ``height`` [px], made on first use: its GL and
+    render contexts (the model's meshes uploaded once) serve every later scan of that model.
+
+    The last :data:`_MAX_RENDERERS` are kept (a trial's scene is scanned by one, the next trial's model
+    frees the oldest); :func:`release_renderers` frees them all. Raises
+    :class:`~simassembly.errors.InfrastructureError` when no renderer can start."""
+    key = (id(model), height, width)
+    hit = _RENDERERS.get(key)
+    if hit is not None and hit[0] is model:
+        _RENDERERS.move_to_end(key)
+        return hit[1]
+    if hit is not None:  # a freed model's id reused
+        _RENDERERS.pop(key)[1].close()
+    while len(_RENDERERS) >= _MAX_RENDERERS:
+        _RENDERERS.popitem(last=False)[1][1].close()
+    try:
+        renderer = mujoco.Renderer(model, height, width)
+    except Exception as exc:  # no OpenGL context: the machine's fault (see .renderer.check_renderer)
+        raise InfrastructureError(f"perception: the offscreen renderer cannot start ({type(exc).__name__}: {exc}); "
+                                  "check MUJOCO_GL (egl, osmesa or glfw)") from exc
+    if not _RENDERERS:
+        # registered after the GL backend's own exit hook, so it runs before that one closes the display
+        atexit.register(release_renderers)
+    _RENDERERS[key] = (model, renderer)
+    return renderer
+
+
+def release_renderers() -> None:
+    """Free every shared renderer (also run at interpreter exit)."""
+    while _RENDERERS:
+        _RENDERERS.popitem()[1][1].close()
+    atexit.unregister(release_renderers)
+
+
 class Scanner:
-    """Renders one scene's cameras; reuse it for several scans of the same model."""
+    """Renders one scene's cameras; reuse it for several scans of the same model.
+
+    The renderer is the process's shared one of the scene's model (:func:`shared_renderer`)."""
 
     def __init__(self, scene: Scene, config: CameraConfig | None = None):
         self.scene = scene
         self.cfg = config or CameraConfig()
         self.cam_ids = [scene.model.camera(name).id for name in self.cfg.cameras]
-        try:
-            self.renderer = mujoco.Renderer(scene.model, self.cfg.height, self.cfg.width)
-        except Exception as exc:  # no OpenGL context: the machine's fault (see .renderer.check_renderer)
-            raise InfrastructureError(f"perception: the offscreen renderer cannot start ({type(exc).__name__}: {exc}); "
-                                      "check MUJOCO_GL (egl, osmesa or glfw)") from exc
+        self.renderer = shared_renderer(scene.model, self.cfg.height, self.cfg.width)
 
     def close(self) -> None:
-        self.renderer.close()
+        """Nothing to free: the shared renderer stays for the next scan (:func:`release_renderers` frees it)."""
 
     def raw_clouds(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Fused world-frame points of A and B from every camera, before filtering and resampling."""
@@ -141,8 +180,4 @@ class Scanner:
 def scan_clouds(scene: Scene, config: CameraConfig | None = None,
                 rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One scan of the scene as it is now: world-frame clouds (n_points,3) of A and B [m]."""
-    scanner = Scanner(scene, config)
-    try:
-        return scanner.scan(rng if rng is not None else np.random.default_rng(0))
-    finally:
-        scanner.close()
+    return Scanner(scene, config).scan(rng if rng is not None else np.random.default_rng(0))
