@@ -442,9 +442,12 @@ def provenance(robot_ran: int, robot_total: int, pose_ran: int, pose_total: int,
 
 
 def git_commit(exclude: Path | None = None) -> str:
-    """HEAD's sha, flagged when tracked files differ from it (outside ``exclude``, the results folder itself)."""
+    """HEAD's sha of the checkout this code runs from, flagged when tracked files differ from it (outside
+    ``exclude``, the results folder itself); an installed wheel is "not a git checkout"."""
     try:
-        root = Path(__file__).resolve().parents[1]
+        here = Path(__file__).resolve().parent  # git finds the checkout above it, if there is one
+        root = subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=here, capture_output=True, text=True,
+                              check=True).stdout.strip()
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
         spec = ["--", "."] + ([f":(exclude){Path(exclude).resolve()}"] if exclude is not None else [])
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", *spec], cwd=root, capture_output=True,
