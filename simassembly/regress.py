@@ -167,13 +167,33 @@ def run_gate(rows: list[GateRow], workers: int, progress: bool = True) -> None:
         row.results.sort(key=lambda r: r.seed)
 
 
+def detectable_drop(baseline: int, trials: int, tolerance: int, power: float = 0.95) -> float:
+    """The smallest drop of the true success rate below ``baseline / trials`` [fraction] that fails the gate
+    with probability ``power``: the gate fails when successes < baseline - tolerance, so a true rate p fails
+    it with probability ``binom.cdf(baseline - tolerance - 1, trials, p)``. 1.0 when no drop can fail it."""
+    from scipy.stats import binom
+
+    threshold = baseline - tolerance - 1  # the most successes that still fail the gate
+    if threshold < 0:
+        return 1.0
+    p0 = baseline / trials
+    for i in range(1, 1001):  # 0.1-point steps are finer than any gate needs
+        p = p0 - i * p0 / 1000
+        if binom.cdf(threshold, trials, p) >= power:
+            return p0 - p
+    return 1.0
+
+
 def format_gate(rows: list[GateRow]) -> str:
-    head = f"{'task':<8} {'policy':<14} {'seeds':<9} {'baseline':>8} {'now':>6} {'delta':>5} {'tol':>3}  verdict"
+    head = (f"{'task':<8} {'policy':<14} {'seeds':<9} {'baseline':>8} {'now':>6} {'delta':>5} {'tol':>3} "
+            f"{'detects':>8}  verdict")
     lines = [head, "-" * len(head)]
     for r in rows:
         seeds = f"{r.seed}..{r.seed + r.trials - 1}"
+        drop = detectable_drop(r.baseline, r.trials, r.tolerance)
         lines.append(f"{r.task:<8} {r.policy:<14} {seeds:<9} {f'{r.baseline}/{r.trials}':>8} {f'{r.now}/{r.trials}':>6} "
-                     f"{r.now - r.baseline:>+5d} {r.tolerance:>3}  {r.verdict}")
+                     f"{r.now - r.baseline:>+5d} {r.tolerance:>3} {f'-{100 * drop:.0f} pt':>8}  {r.verdict}")
+    lines.append("detects: the smallest drop of the true success rate that this row's trials catch with 95% probability")
     for r in rows:
         bad = [x for x in r.results if not x.success]
         if bad:

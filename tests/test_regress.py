@@ -70,3 +70,19 @@ def test_broken_grasp_fails_the_gate(tmp_path, monkeypatch, capsys):
     path = _baseline(tmp_path, {"tolerance": 1, "oracle": {"cup": {"seed": 0, "trials": 2, "successes": 2}}})
     assert regress_main(["--baseline", path, "--workers", "1"]) == 1
     assert "missed_grasp" in capsys.readouterr().out
+
+
+def test_the_gate_states_the_drop_it_detects():
+    from math import comb
+
+    from simassembly.regress import detectable_drop
+
+    def fail_prob(b, n, t, p):  # exact: P(successes < b - t) at true rate p
+        return sum(comb(n, k) * p**k * (1 - p) ** (n - k) for k in range(0, b - t))
+
+    for b, n, t in ((10, 10, 1), (8, 10, 1), (20, 20, 1), (40, 40, 2)):
+        d = detectable_drop(b, n, t)
+        p = b / n - d
+        assert fail_prob(b, n, t, p) >= 0.95 > fail_prob(b, n, t, p + 0.01 * b / n), (b, n, t, d)
+    assert detectable_drop(10, 10, 1) > detectable_drop(20, 20, 1) > detectable_drop(40, 40, 2)  # more trials, finer
+    assert detectable_drop(0, 10, 0) == 1.0  # nothing below zero successes can fail the gate
