@@ -78,6 +78,22 @@ def _resolve(path: Path, what: str) -> Path:
         raise ConfigError(f"{what} {path}: cannot resolve the path ({exc.strerror or exc})") from exc
 
 
+def _inspect(path: str | os.PathLike, what: str) -> tuple[Path, Path | str, os.stat_result | None]:
+    """``path`` resolved, how to show it, and its stat; ``None`` for an absent path, checked creatable."""
+    given = Path(path)
+    if str(path) == "":
+        raise ConfigError(f"{what}: the path is empty")
+    target = _resolve(given, what)
+    shown = given if target == given.absolute() else f"{given} (-> {target})"
+    try:
+        return target, shown, target.stat()
+    except (FileNotFoundError, NotADirectoryError):  # absent, or under a file: the ancestors say which
+        _check_creatable(target, what, shown)
+        return target, shown, None
+    except OSError as exc:
+        raise ConfigError(f"{what} {shown}: cannot inspect it ({exc.strerror or exc})") from exc
+
+
 def check_output_file(path: str | os.PathLike, what: str) -> Path:
     """Check that the command may write the file ``path``; return the path to write.
 
@@ -88,18 +104,9 @@ def check_output_file(path: str | os.PathLike, what: str) -> Path:
     the link instead of replacing it with a plain file. A folder, a FIFO, a socket or a device is refused
     with a :class:`ConfigError` naming the path and what it is. Nothing is created or changed.
     """
-    given = Path(path)
-    if str(path) == "":
-        raise ConfigError(f"{what}: the path is empty")
-    target = _resolve(given, what)
-    shown = given if target == given.absolute() else f"{given} (-> {target})"
-    try:
-        st = target.stat()
-    except (FileNotFoundError, NotADirectoryError):  # absent, or under a file: the ancestors say which
-        _check_creatable(target, what, shown)
+    target, shown, st = _inspect(path, what)
+    if st is None:
         return target
-    except OSError as exc:
-        raise ConfigError(f"{what} {shown}: cannot inspect it ({exc.strerror or exc})") from exc
     if not stat.S_ISREG(st.st_mode):
         raise ConfigError(f"{what} {shown}: is {_kind(st.st_mode)}, not a regular file that can be written")
     # open without O_TRUNC: proves write access (also on read-only mounts) and changes nothing
@@ -119,18 +126,9 @@ def check_output_dir(path: str | os.PathLike, what: str, force: bool = False) ->
     ``--force``: files in it may be overwritten). A file, FIFO, socket or device is refused with a
     :class:`ConfigError`. Nothing is created or changed.
     """
-    given = Path(path)
-    if str(path) == "":
-        raise ConfigError(f"{what}: the path is empty")
-    target = _resolve(given, what)
-    shown = given if target == given.absolute() else f"{given} (-> {target})"
-    try:
-        st = target.stat()
-    except (FileNotFoundError, NotADirectoryError):  # absent, or under a file: the ancestors say which
-        _check_creatable(target, what, shown)
+    target, shown, st = _inspect(path, what)
+    if st is None:
         return target
-    except OSError as exc:
-        raise ConfigError(f"{what} {shown}: cannot inspect it ({exc.strerror or exc})") from exc
     if not stat.S_ISDIR(st.st_mode):
         raise ConfigError(f"{what} {shown}: is {_kind(st.st_mode)}, not a folder")
     _probe_folder(target, what, shown)
