@@ -4,8 +4,10 @@
 
 Uses ``<data>/<task>_test.npz`` (built here from the task's *test* shape seeds
 when missing: full surface clouds at random poses and camera clouds from a
-trial scene). Prints one table per cloud kind (full, camera) with a row per
-object (A, B) and their mean, plus the policy's median inference time per pair.
+trial scene; ``--sensor NAME`` scans them with that depth-sensor model, cached
+as ``<task>_test_<sensor>.npz``). Prints one table per cloud kind (full,
+camera) with a row per object (A, B) and their mean, plus the policy's median
+inference time per pair.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from .errors import SimAssemblyError
 from .eval.datasets import DEFAULT_DIR
 from .eval.pose_benchmark import benchmark
 from .policies import POLICY_NAMES
+from .sim.sensor import sensor_names
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,11 +31,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--shapes", type=int, default=20)
     p.add_argument("--data", type=Path, default=DEFAULT_DIR)
     p.add_argument("--card", type=Path, default=None, help="append the table to this model card")
+    p.add_argument("--sensor", default="ideal", help=f"the camera clouds' depth-sensor model, one of {', '.join(sensor_names())} [ideal]")
+    p.add_argument("--sensor-noise-scale", type=float, default=1.0, metavar="K", help="factor on the sensor's noise, >= 0 [1]")
     a = p.parse_args(argv)
     try:
         if a.shapes < 1:
             raise SimAssemblyError(f"--shapes {a.shapes}: must be >= 1")
-        table = benchmark(a.task, a.policy, a.shapes, a.data, a.checkpoint)
+        table = benchmark(a.task, a.policy, a.shapes, a.data, a.checkpoint, a.sensor, a.sensor_noise_scale)
         print(table)
         if a.card:
             with open(a.card, "a") as f:

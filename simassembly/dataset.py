@@ -1,13 +1,14 @@
 """Build pose-learning data for a task: the command line of :mod:`simassembly.eval.datasets`.
 
     python -m simassembly.dataset --task bread --split train --shapes 200 [--out data/]
-        [--sensor NAME [--sensor-noise-scale K] [--sensor-randomise LO,HI]]
+        [--sensor NAME [--sensor-noise-scale K] [--sensor-randomise LO,HI]] [--scans K]
 
 Full surface clouds at random poses and camera clouds from trial scenes, with ground-truth ``M_X``
 and symmetries, written to ``<out>/<task>_<split>.npz`` (train shapes only for training; the format
 is documented in the library module). The camera clouds are scanned with the ``--sensor`` preset (default
 ``ideal``), its noise times K, and with ``--sensor-randomise LO,HI`` each sample's noise magnitudes scaled
-again by factors drawn from [LO, HI] (``sim/sensor.py``).
+again by factors drawn from [LO, HI] (``sim/sensor.py``). ``--scans K`` gives each shape K samples,
+each a fresh pose, scene and noise draw.
 """
 
 from __future__ import annotations
@@ -51,6 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=DEFAULT_DIR, help="folder of the datasets (may hold others) [data]")
     p.add_argument("--sensor", default="ideal", help=f"the depth cameras' model, one of {', '.join(sensor_names())} [ideal]")
     p.add_argument("--sensor-noise-scale", type=float, default=1.0, metavar="K", help="factor on the sensor's noise, >= 0 [1]")
+    p.add_argument("--scans", type=int, default=1, metavar="K",
+                   help="samples per shape, each a fresh pose, scene and sensor noise draw, >= 1 [1]")
     p.add_argument("--sensor-randomise", default=None, metavar="LO,HI",
                    help="per sample, scale each noise magnitude again by a factor drawn from [LO, HI] [off]")
     a = p.parse_args(argv)
@@ -60,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"--shapes {a.shapes} / --points {a.points}: need >= 1 shape and >= 16 points")
         if a.seed < 0:
             raise ConfigError(f"--seed {a.seed}: must be an integer >= 0")
+        if a.scans < 1:
+            raise ConfigError(f"--scans {a.scans}: must be an integer >= 1")
         if a.split not in SPLITS:
             raise UnknownNameError("split", a.split, SPLITS)
         randomise = parse_randomise(a.sensor_randomise) if a.sensor_randomise is not None else None
@@ -74,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
         check_renderer()  # the camera clouds need the offscreen renderer: fail now, not after the first shape
         t0 = time.perf_counter()
         data = build_dataset(task, a.split, a.shapes, a.points, a.seed, sensor=a.sensor,
-                             sensor_noise_scale=a.sensor_noise_scale, sensor_randomise=randomise)
+                             sensor_noise_scale=a.sensor_noise_scale, sensor_randomise=randomise,
+                             scans_per_shape=a.scans)
     except SimAssemblyError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -8,11 +8,13 @@ and task, the seed range and the success count it reached::
     {"tolerance": 1,
      "oracle": {"cup": {"seed": 0, "trials": 10, "successes": 10}, ...},
      "noisy-5mm": {"policy": "noisy-oracle", "options": {"pose_noise": "5,3"}, "cup": {...}},
-     "mine": {"policy": "my_pkg.policy:make", "options": {"checkpoint": "w.pt"}, "cup": {...}}}
+     "mine": {"policy": "my_pkg.policy:make", "options": {"checkpoint": "w.pt"}, "cup": {...}},
+     "twobytwo-realistic": {"policy": "twobytwo", "sensor": "realistic", "cup": {...}}}
 
 A top-level key is the row's label and, unless its entry gives ``"policy"``, its policy spec (any spec
 ``run --policy`` takes: a built-in, a plugin, ``package.module:Factory``, ``remote://HOST:PORT``);
-``"options"`` are its ``--policy-opt`` options.
+``"options"`` are its ``--policy-opt`` options and ``"sensor"`` its depth cameras' model (``run --sensor``,
+default ``ideal``).
 
 A task fails the gate when its successes now fall below the baseline's by more
 than the tolerance (top level, or an entry's own ``"tolerance"``). Prints a table
@@ -41,11 +43,12 @@ from .eval.trial import TrialResult
 from .outputs import check_output_file
 from .policies import PolicyOptions, check_policy_spec, make_policy, options_tuple
 from .sim.renderer import check_gl_env, check_renderer
+from .sim.sensor import get_sensor, sensor_names
 from .tasks import get_task, task_names
 
 DEFAULT_BASELINE = success_baseline()
 _TOP_KEYS = ("tolerance", "comment")
-_POLICY_KEYS = ("policy", "options", "comment")
+_POLICY_KEYS = ("policy", "options", "sensor", "comment")
 
 
 @dataclass
@@ -60,6 +63,7 @@ class GateRow:
     tolerance: int
     spec: str = ""  # the policy spec the trials run (the label unless the entry names one)
     options: PolicyOptions = ()
+    sensor: str = "ideal"  # the depth cameras' model (sim/sensor.py presets)
     results: list[TrialResult] = field(default_factory=list)
 
     @property
@@ -116,6 +120,9 @@ def load_baseline(path: Path, policies: list[str] | None = None, tasks: list[str
             raise ConfigError(f"{path}: {pol}.options = {opts!r}: expected an object of option -> value")
         options = options_tuple(opts)
         spec = str(entry.get("policy", pol))
+        sensor = entry.get("sensor", "ideal")
+        if sensor not in sensor_names():
+            raise UnknownNameError(f"sensor in {path.name} ({pol})", sensor, sensor_names())
         pol_tasks = [k for k in entry if k not in _POLICY_KEYS]
         for t in pol_tasks:
             if t not in known_tasks:
@@ -133,7 +140,8 @@ def load_baseline(path: Path, policies: list[str] | None = None, tasks: list[str
             n = _int(e.get("trials"), f"{where}.trials", 1)
             rows.append(GateRow(policy=pol, task=t, seed=_int(e.get("seed", 0), f"{where}.seed", 0), trials=n,
                                 baseline=_int(e.get("successes"), f"{where}.successes", 0, n),
-                                tolerance=_int(e.get("tolerance", tol), f"{where}.tolerance", 0), spec=spec, options=options))
+                                tolerance=_int(e.get("tolerance", tol), f"{where}.tolerance", 0), spec=spec, options=options,
+                                sensor=sensor))
     return rows
 
 
@@ -146,7 +154,7 @@ def run_gate(rows: list[GateRow], workers: int | None, progress: bool = True, ba
     jobs, owner = [], {}
     for row in rows:
         for s in range(row.seed, row.seed + row.trials):
-            job = TrialJob(specs[row.task], row.spec, s, "test", row.options)
+            job = TrialJob(specs[row.task], row.spec, s, "test", row.options, sensor=get_sensor(row.sensor))
             jobs.append(job)
             owner[job] = row
     bar = None
@@ -188,13 +196,13 @@ def detectable_drop(baseline: int, trials: int, tolerance: int, power: float = 0
 
 
 def format_gate(rows: list[GateRow]) -> str:
-    head = (f"{'task':<8} {'policy':<14} {'seeds':<9} {'baseline':>8} {'now':>6} {'delta':>5} {'tol':>3} "
+    head = (f"{'task':<8} {'policy':<19} {'seeds':<9} {'baseline':>8} {'now':>6} {'delta':>5} {'tol':>3} "
             f"{'detects':>8}  verdict")
     lines = [head, "-" * len(head)]
     for r in rows:
         seeds = f"{r.seed}..{r.seed + r.trials - 1}"
         drop = detectable_drop(r.baseline, r.trials, r.tolerance)
-        lines.append(f"{r.task:<8} {r.policy:<14} {seeds:<9} {f'{r.baseline}/{r.trials}':>8} {f'{r.now}/{r.trials}':>6} "
+        lines.append(f"{r.task:<8} {r.policy:<19} {seeds:<9} {f'{r.baseline}/{r.trials}':>8} {f'{r.now}/{r.trials}':>6} "
                      f"{r.now - r.baseline:>+5d} {r.tolerance:>3} {f'-{100 * drop:.0f} pt':>8}  {r.verdict}")
     lines.append("detects: the smallest drop of the true success rate that this row's trials catch with 95% probability")
     for r in rows:

@@ -251,16 +251,18 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
         datas.append(d)
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    # hold out the last shapes of each task (both of their samples)
+    # hold out the last shapes of each task: every sample of them (full and camera, every scan of the shape)
     train_idx, val_idx, offset = [], [], 0
     full = PairSamples(datas)
     for d in datas:
         n = len(d["shape_seed"])
-        n_val = max(1, int(round(cfg.val_frac * n)))
+        shapes = list(dict.fromkeys(int(x) for x in d["shape_seed"]))
+        held = set(shapes[len(shapes) - max(1, int(round(cfg.val_frac * len(shapes)))):])
+        is_val = np.array([int(x) in held for x in d["shape_seed"]])
         for kind_off in (0, n):  # full block then camera block of this task
             base = offset + kind_off
-            train_idx.extend(range(base, base + n - n_val))
-            val_idx.extend(range(base + n - n_val, base + n))
+            train_idx.extend((base + np.flatnonzero(~is_val)).tolist())
+            val_idx.extend((base + np.flatnonzero(is_val)).tolist())
         offset += 2 * n
     train_set, val_set = full.subset(np.array(train_idx)), full.subset(np.array(val_idx))
     if train_set.n < cfg.batch:
@@ -345,14 +347,19 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
                       for o in ("a", "b")}
     info = {"steps": step, "train_minutes": elapsed / 60, "prior_minutes": prior_minutes, "prior_steps": int(prior_steps),
             "init": cfg.init, "n_train_samples": train_set.n, "n_val_samples": val_set.n,
-            "val": val, "history": history[-20:], "tasks": list(cfg.tasks), "layouts": layouts}
+            "val": val, "history": history[-20:], "tasks": list(cfg.tasks), "layouts": layouts,
+            # how each task's camera clouds were scanned (a dataset from before sensor models was ideal)
+            "camera_sensor": {t: str(d["sensor"]) if "sensor" in d else "ideal" for t, d in zip(cfg.tasks, datas, strict=True)},
+            "scans_per_shape": {t: int(d["scans_per_shape"]) if "scans_per_shape" in d else 1
+                                for t, d in zip(cfg.tasks, datas, strict=True)},
+            "data_dir": str(data_dir)}
     save_policy(paths["policy"], net, cfg, info)
     write_model_card(paths["card"], cfg, info, sum(p.numel() for p in net.parameters()), out_dir=Path(out_dir))
     return info
 
 
-def train_command(cfg: TrainConfig, out_dir: Path | None = None) -> str:
-    """The ``python -m simassembly.train`` command line that trains ``cfg``."""
+def train_command(cfg: TrainConfig, out_dir: Path | None = None, data_dir: Path | None = None) -> str:
+    """The ``python -m simassembly.train`` command line that trains ``cfg`` (``data_dir``: its ``--data``)."""
     m = cfg.model
     parts = ["python -m simassembly.train", f"--task {','.join(cfg.tasks)}", f"--name {cfg.name}"]
     if cfg.arch != "twostep":
@@ -373,6 +380,8 @@ def train_command(cfg: TrainConfig, out_dir: Path | None = None) -> str:
     if cfg.lr != 1e-3:
         parts.append(f"--lr {cfg.lr:g}")
     parts += [f"--minutes {cfg.minutes:g}", f"--threads {cfg.threads}"]
+    if data_dir is not None and Path(data_dir) != DEFAULT_DIR:
+        parts.append(f"--data {data_dir}")
     if out_dir is not None:
         parts.append(f"--out {out_dir}")
     return " ".join(parts)
@@ -399,6 +408,18 @@ Gram-Schmidt (continuous/none); the symmetry layout is category-level and stored
 Branch A scales each of A's vector channels by one invariant scalar of B."""
 
 
+def _scans_text(info: dict) -> str:
+    counts = sorted(set((info.get("scans_per_shape") or {}).values()) or {1})
+    return "once" if counts == [1] else f"{'/'.join(map(str, counts))} times (a fresh pose, scene and noise draw each)"
+
+
+def _sensor_text(info: dict) -> str:
+    sensors = info.get("camera_sensor") or {}
+    if len(set(sensors.values())) <= 1:
+        return f"`{next(iter(sensors.values()), 'ideal')}`"
+    return ", ".join(f"{t}: `{s}`" for t, s in sensors.items())
+
+
 def _prior_text(info: dict) -> str:
     if not info.get("init"):
         return ""
@@ -415,13 +436,15 @@ def write_model_card(path: Path, cfg: TrainConfig, info: dict, n_params: int, ou
     budget = f"{cfg.steps} steps (fixed)" if cfg.steps else f"{cfg.minutes:g} min (time budget)"
     text = f"""# pose-network checkpoint `{cfg.name}` ({cfg.arch})
 
-Trained by `{train_command(cfg, out_dir or path.parent)}`.
+Trained by `{train_command(cfg, out_dir or path.parent, info.get("data_dir"))}`.
 
 - Network: {_network_description(cfg, n_params)}
 - Tasks: {', '.join(cfg.tasks)}; data `data/<task>_train.npz` from `python -m simassembly.dataset`
-  (train shape seeds only; each shape once as full surface clouds at a random pose and once as camera
+  (train shape seeds only; each shape {_scans_text(info)} as full surface clouds at a random pose and as camera
   clouds from a trial scene). {info['n_train_samples']} training samples, {info['n_val_samples']} held out
   (the last {cfg.val_frac:.0%} of the train shapes).
+- Camera clouds scanned with the depth-sensor model {_sensor_text(info)} (`python -m simassembly.dataset
+  --sensor ...`; docs/design.md, "Depth sensor model").
 - Loss: {m['lambda_trans']:g} x L1(offset [m]) + {m['lambda_rot']:g} x geodesic [rad], minimised over symmetry.
   Adam lr {cfg.lr:g} with cosine decay over the budget ({budget}), batch {cfg.batch}, fresh random rotation
   and point subset per sample per step.

@@ -86,3 +86,33 @@ def test_the_gate_states_the_drop_it_detects():
         assert fail_prob(b, n, t, p) >= 0.95 > fail_prob(b, n, t, p + 0.01 * b / n), (b, n, t, d)
     assert detectable_drop(10, 10, 1) > detectable_drop(20, 20, 1) > detectable_drop(40, 40, 2)  # more trials, finer
     assert detectable_drop(0, 10, 0) == 1.0  # nothing below zero successes can fail the gate
+
+
+def test_a_row_can_name_its_sensor_and_a_bad_one_is_refused(tmp_path):
+    rows = load_baseline(Path(_baseline(tmp_path, {
+        "oracle": {"cup": {"seed": 0, "trials": 1, "successes": 1}},
+        "oracle-realistic": {"policy": "oracle", "sensor": "realistic", "cup": {"seed": 0, "trials": 1, "successes": 1}}})))
+    assert [(r.policy, r.spec, r.sensor) for r in rows] == [("oracle", "oracle", "ideal"),
+                                                            ("oracle-realistic", "oracle", "realistic")]
+    with pytest.raises(ConfigError, match="'lidar'.*realistic"):
+        load_baseline(Path(_baseline(tmp_path, {"oracle": {"sensor": "lidar", "cup": {"seed": 0, "trials": 1, "successes": 1}}})))
+
+
+@pytest.mark.slow
+def test_a_sensor_row_scans_with_that_sensor(tmp_path, monkeypatch):
+    """The row's sensor reaches the trial: the job carries the preset's model, not the ideal one."""
+    from simassembly import regress
+    from simassembly.sim.sensor import get_sensor
+
+    seen = []
+    real = regress.execute_jobs
+
+    def spy(jobs, workers, on_result, pool=None):
+        seen.extend(j.sensor for j in jobs)
+        return real(jobs, workers, on_result, pool=pool)
+
+    monkeypatch.setattr(regress, "execute_jobs", spy)
+    path = _baseline(tmp_path, {"tolerance": 0, "r": {"policy": "oracle", "sensor": "harsh",
+                                                      "bread": {"seed": 0, "trials": 1, "successes": 1}}})
+    assert regress_main(["--baseline", path, "--workers", "1"]) == 0
+    assert seen == [get_sensor("harsh")]

@@ -167,3 +167,55 @@ def test_resume_loads_weights_only_and_refuses_a_crafted_file(data_dir, tmp_path
     with pytest.raises(CheckpointError, match="resume file .*r.ckpt.pt is unsafe or corrupt"):
         train(replace(cfg, steps=4), data_dir, tmp_path)
     assert not (tmp_path / "pwned").exists()
+
+
+def test_the_card_names_the_sensor_that_scanned_the_camera_clouds(tmp_path):
+    d = tmp_path / "sensor_data"
+    d.mkdir()
+    data = build_dataset(get_task("bread"), "train", 3, n_points=128, progress=False, sensor="realistic",
+                         sensor_randomise=(0.0, 2.0))
+    np.savez(dataset_path(d, "bread", "train"), **data)
+    info = train(TrainConfig(tasks=("bread",), name="n", steps=2, batch=2, threads=1, model=TwoStepConfig.tiny()), d,
+                 tmp_path / "out")
+    assert info["camera_sensor"] == {"bread": "realistic, randomised 0..2"}
+    card = (tmp_path / "out" / "n.md").read_text()
+    # the card names the sensor and the command with the --data it was given, so it can be rebuilt
+    assert "`realistic, randomised 0..2`" in card and f"--data {d}" in card
+
+
+def test_the_ideal_dataset_card_says_ideal(data_dir, tmp_path):
+    train(TrainConfig(tasks=("bread",), name="i", steps=1, batch=2, threads=1, model=TwoStepConfig.tiny()), data_dir, tmp_path)
+    assert "depth-sensor model `ideal`" in (tmp_path / "i.md").read_text()
+
+
+def test_scans_per_shape_are_the_single_scan_builds_of_consecutive_seeds(tmp_path):
+    """K scans per shape: sample k of a shape is the one sample a build with seed + k gives, shapes in a row;
+    training then holds out every scan of its held-out shapes, so no held-out shape is trained on."""
+    from simassembly.errors import ConfigError as CfgErr
+
+    task = get_task("bread")
+    two = build_dataset(task, "train", 2, n_points=64, progress=False, seed=3, scans_per_shape=2)
+    one = [build_dataset(task, "train", 2, n_points=64, progress=False, seed=s) for s in (3, 4)]
+    assert two["shape_seed"].tolist() == [task.train_seeds[0]] * 2 + [task.train_seeds[1]] * 2
+    for i, (src, j) in enumerate([(0, 0), (1, 0), (0, 1), (1, 1)]):
+        np.testing.assert_array_equal(two["cam_cloud_a"][i], one[src]["cam_cloud_a"][j])
+        np.testing.assert_array_equal(two["full_m_b"][i], one[src]["full_m_b"][j])
+    assert int(two["scans_per_shape"]) == 2
+    with pytest.raises(CfgErr, match="scans per shape 0"):
+        build_dataset(task, "train", 1, scans_per_shape=0, progress=False)
+    d = tmp_path / "k"
+    d.mkdir()
+    np.savez(dataset_path(d, "bread", "train"),
+             **build_dataset(task, "train", 4, n_points=128, progress=False, scans_per_shape=3))
+    info = train(TrainConfig(tasks=("bread",), name="k", steps=1, batch=2, threads=1, model=TwoStepConfig.tiny()), d,
+                 tmp_path / "out")
+    # 4 shapes x 3 scans x (full + camera): the last shape's 3 scans, both kinds, are held out, nothing else
+    assert (info["n_train_samples"], info["n_val_samples"]) == (18, 6)
+    assert "3 times" in (tmp_path / "out" / "k.md").read_text()
+
+
+def test_dataset_cli_rejects_zero_scans_with_exit_2(tmp_path, capsys):
+    from simassembly.dataset import main as dataset_main
+
+    assert dataset_main(["--task", "bread", "--scans", "0", "--out", str(tmp_path)]) == 2
+    assert "--scans 0" in capsys.readouterr().err and not list(tmp_path.iterdir())

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SimAssemblyError, UnknownNameError
+from ..errors import ConfigError, SimAssemblyError, UnknownNameError
 from ..families.base import ObjectPair
 from ..geometry import Symmetry, invert_pose, make_pose, random_rotation
 from ..sim.sensor import IDEAL, SensorModel, get_sensor
@@ -122,13 +122,19 @@ def camera_sample(task: TaskSpec, pair: ObjectPair, rng: np.random.Generator, n:
 
 def build_dataset(task: TaskSpec, split: str, n_shapes: int, n_points: int = 1024, seed: int = 0,
                   progress: bool = True, sensor: str = "ideal", sensor_noise_scale: float = 1.0,
-                  sensor_randomise: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
+                  sensor_randomise: tuple[float, float] | None = None, scans_per_shape: int = 1) -> dict[str, np.ndarray]:
     """Arrays over samples: ``{full,cam}_{cloud,m}_{a,b}``, symmetries, shape seeds; ``sensor`` (text) says how
     the camera clouds were scanned: the preset ``sensor`` with its noise times ``sensor_noise_scale``, and with
     ``sensor_randomise = (lo, hi)`` each sample's noise magnitudes scaled again by factors drawn from [lo, hi]
-    (:meth:`~simassembly.sim.sensor.SensorModel.randomised`). The ideal sensor's clouds are the plain render's."""
+    (:meth:`~simassembly.sim.sensor.SensorModel.randomised`). The ideal sensor's clouds are the plain render's.
+
+    ``scans_per_shape`` K: each shape gives K samples in a row, sample k drawn (poses, scene, sensor noise) as
+    the one sample of a build with ``seed + k``; a network sees each shape under K noise draws instead of
+    learning one draw's pattern."""
     if split not in ("train", "test"):
         raise UnknownNameError("split", split, ("train", "test"))
+    if isinstance(scans_per_shape, bool) or not isinstance(scans_per_shape, int | np.integer) or scans_per_shape < 1:
+        raise ConfigError(f"scans per shape {scans_per_shape!r}: must be an integer >= 1")
     model = get_sensor(sensor, sensor_noise_scale)
     if sensor_randomise is not None:
         model.randomised(np.random.default_rng(0), *sensor_randomise)  # a bad range fails before the first shape
@@ -140,20 +146,22 @@ def build_dataset(task: TaskSpec, split: str, n_shapes: int, n_points: int = 102
 
         it = tqdm(seeds, desc=f"{task.name}/{split}", unit="shape", file=sys.stderr)
     for shape_seed in it:
-        rng = np.random.default_rng([seed, shape_seed, 0xDA7A])
         pair = task.make_pair(shape_seed)
-        sample = {f"full_{k}": v for k, v in full_sample(pair, n_points, rng).items()}
-        sample_sensor = model.randomised(rng, *sensor_randomise) if sensor_randomise is not None else model
-        sample.update({f"cam_{k}": v for k, v in camera_sample(task, pair, rng, n_points, sample_sensor).items()})
-        for key, sym in (("a", pair.symmetry_a), ("b", pair.symmetry_b)):
-            axis, disc, nd = symmetry_arrays(sym)
-            sample[f"sym_axis_{key}"], sample[f"sym_disc_{key}"], sample[f"sym_n_{key}"] = axis, disc, np.array(nd)
-        sample["shape_seed"] = np.array(shape_seed)
-        for k, v in sample.items():
-            rows.setdefault(k, []).append(np.asarray(v))
+        for scan in range(scans_per_shape):
+            rng = np.random.default_rng([seed + scan, shape_seed, 0xDA7A])
+            sample = {f"full_{k}": v for k, v in full_sample(pair, n_points, rng).items()}
+            sample_sensor = model.randomised(rng, *sensor_randomise) if sensor_randomise is not None else model
+            sample.update({f"cam_{k}": v for k, v in camera_sample(task, pair, rng, n_points, sample_sensor).items()})
+            for key, sym in (("a", pair.symmetry_a), ("b", pair.symmetry_b)):
+                axis, disc, nd = symmetry_arrays(sym)
+                sample[f"sym_axis_{key}"], sample[f"sym_disc_{key}"], sample[f"sym_n_{key}"] = axis, disc, np.array(nd)
+            sample["shape_seed"] = np.array(shape_seed)
+            for k, v in sample.items():
+                rows.setdefault(k, []).append(np.asarray(v))
     data = {k: np.stack(v) for k, v in rows.items()}
     data["shape_digest"] = np.array(shape_digest(task))
     data["sensor"] = np.array(sensor_label(sensor, sensor_noise_scale, sensor_randomise))
+    data["scans_per_shape"] = np.array(scans_per_shape)
     for k in list(data):
         if k.startswith(("full_cloud", "cam_cloud")):
             data[k] = data[k].astype(np.float32)

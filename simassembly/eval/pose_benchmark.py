@@ -4,7 +4,8 @@
 
 Uses ``<data>/<task>_test.npz`` (built here from the task's *test* shape seeds
 when missing: full surface clouds at random poses and camera clouds from a
-trial scene). Prints one table per cloud kind (full, camera) with a row per
+trial scene); with a sensor model other than the ideal one the camera clouds
+are that sensor's, cached as ``<data>/<task>_test_<sensor>.npz``. Prints one table per cloud kind (full, camera) with a row per
 object (A, B) and their mean, plus the policy's median inference time per pair.
 """
 
@@ -19,8 +20,9 @@ import numpy as np
 from ..errors import SimAssemblyError
 from ..geometry import Symmetry
 from ..policies import PolicyOptions, make_policy
+from ..sim.sensor import get_sensor
 from ..tasks import get_task
-from .datasets import build_dataset, check_digest, dataset_path, load_dataset
+from .datasets import build_dataset, check_digest, dataset_path, load_dataset, sensor_label
 from .metrics import pose_errors
 
 
@@ -36,29 +38,47 @@ METRICS = ("rmse_t", "mae_t", "rmse_r_deg", "median_geodesic_deg", "chamfer")
 KINDS = {"full": "full surface clouds", "cam": "camera clouds"}
 
 
-def test_data(task_name: str, n_shapes: int, data_dir: Path) -> dict[str, np.ndarray]:
-    """The first ``n_shapes`` test-split shapes of ``<data>/<task>_test.npz`` (built when missing or short)."""
+def held_out_path(data_dir: Path, task_name: str, sensor: str = "ideal", sensor_noise_scale: float = 1.0) -> Path:
+    """Where the test clouds of ``sensor`` (times ``sensor_noise_scale``) are cached: the ideal sensor's in
+    the plain ``<task>_test.npz``, any other's in a file of its own named by its label."""
+    label = sensor_label(sensor, sensor_noise_scale)
+    if label == "ideal":
+        return dataset_path(data_dir, task_name, "test")
+    slug = "".join(c if c.isalnum() else "_" for c in label)
+    return Path(data_dir) / f"{task_name}_test_{slug}.npz"
+
+
+def held_out_data(task_name: str, n_shapes: int, data_dir: Path, sensor: str = "ideal",
+              sensor_noise_scale: float = 1.0) -> dict[str, np.ndarray]:
+    """The first ``n_shapes`` test-split shapes, camera clouds scanned by ``sensor`` (times
+    ``sensor_noise_scale``), from the cache of :func:`held_out_path` (built when missing, short, from other
+    shapes or from another sensor)."""
     task = get_task(task_name)
-    path = dataset_path(data_dir, task.name, "test")
+    get_sensor(sensor, sensor_noise_scale)  # a bad name or scale fails before any shape is built
+    path = held_out_path(data_dir, task.name, sensor, sensor_noise_scale)
+    label = sensor_label(sensor, sensor_noise_scale)
     data = load_dataset(path) if path.exists() else None
     if data is not None:
         try:
             check_digest(data, task, path)
         except SimAssemblyError:
             data = None  # test data is a cache: rebuild it from the current shapes
+    if data is not None and str(data.get("sensor", "ideal")) != label:
+        data = None  # clouds of another sensor (or from before sensor models, when they were all ideal)
     if data is None or len(data["shape_seed"]) < n_shapes:
-        data = build_dataset(task, "test", n_shapes)
+        data = build_dataset(task, "test", n_shapes, sensor=sensor, sensor_noise_scale=sensor_noise_scale)
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(path, **data)
     return {k: v[:n_shapes] if v.ndim else v for k, v in data.items()}
 
 
 def measure(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, checkpoint: str | None = None,
-            options: PolicyOptions | None = None) -> dict:
+            options: PolicyOptions | None = None, sensor: str = "ideal", sensor_noise_scale: float = 1.0) -> dict:
     """Pose errors of a learned policy on test shapes: ``{"full"|"cam": {"a"|"b"|"mean": {metric: value}}}``
-    (metrics :data:`METRICS`, [m], [deg], [m^2]) plus ``latency_ms`` (median, max) and ``shapes``."""
+    (metrics :data:`METRICS`, [m], [deg], [m^2]) plus ``latency_ms`` (median, max), ``shapes`` and ``sensor``
+    (the camera clouds' sensor label)."""
     task = get_task(task_name)
-    data = test_data(task.name, n_shapes, data_dir)
+    data = held_out_data(task.name, n_shapes, data_dir, sensor, sensor_noise_scale)
     opts = dict(options or ())
     if checkpoint:
         opts["checkpoint"] = checkpoint
@@ -66,7 +86,7 @@ def measure(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, che
     if policy.uses_ground_truth:
         raise SimAssemblyError(f"policy {policy_name!r} reads ground truth; the pose benchmark is for learned policies")
     syms = {o: _symmetries(data, o) for o in ("a", "b")}
-    out: dict = {"shapes": int(len(data["shape_seed"]))}
+    out: dict = {"shapes": int(len(data["shape_seed"])), "sensor": sensor_label(sensor, sensor_noise_scale)}
     latencies = []
     for kind in KINDS:
         preds = {"a": [], "b": []}
@@ -88,7 +108,9 @@ def measure(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, che
 
 
 def format_benchmark(task_name: str, policy_name: str, res: dict) -> str:
-    lines = [f"## Pose benchmark: task {task_name}, policy {policy_name}, {res['shapes']} test shapes", ""]
+    sensor = res.get("sensor", "ideal")
+    lines = [f"## Pose benchmark: task {task_name}, policy {policy_name}, {res['shapes']} test shapes"
+             + ("" if sensor == "ideal" else f", camera sensor {sensor}"), ""]
     for kind, title in KINDS.items():
         lines += [f"### {title}", "",
                   "| object | RMSE(T) [m] | MAE(T) [m] | RMSE(R) [deg] | median geodesic [deg] | Chamfer [m^2] |",
@@ -103,6 +125,9 @@ def format_benchmark(task_name: str, policy_name: str, res: dict) -> str:
     return "\n".join(lines)
 
 
-def benchmark(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, checkpoint: str | None = None) -> str:
+def benchmark(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, checkpoint: str | None = None,
+              sensor: str = "ideal", sensor_noise_scale: float = 1.0) -> str:
     """The markdown tables of :func:`measure`."""
-    return format_benchmark(get_task(task_name).name, policy_name, measure(task_name, policy_name, n_shapes, data_dir, checkpoint))
+    return format_benchmark(get_task(task_name).name, policy_name,
+                            measure(task_name, policy_name, n_shapes, data_dir, checkpoint, sensor=sensor,
+                                    sensor_noise_scale=sensor_noise_scale))

@@ -14,9 +14,10 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import MISSING, asdict, fields
 from pathlib import Path
+from typing import IO
 
 from ..errors import ConfigError
 from ..policies import options_tuple
@@ -50,23 +51,28 @@ def to_standard_json(value: object) -> object:
     return value
 
 
-def write_json_atomic(path: Path, payload: dict) -> None:
-    """Write standard JSON to a temp file beside ``path``, fsync, then rename over it: readers see old or
-    new, never half. ``path`` must be a plain file path (the caller resolves links first)."""
+def replace_atomically(path: Path, write: Callable[[IO], object], binary: bool = False) -> None:
+    """Write ``path`` through ``write(file)`` into a temp file beside it, fsync, then rename over it: readers
+    see old or new, never half. ``path`` must be a plain file path (the caller resolves links first)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         umask = os.umask(0)
         os.umask(umask)
-        with os.fdopen(fd, "w") as f:
+        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"newline": ""})) as f:
             os.fchmod(f.fileno(), 0o666 & ~umask)  # mkstemp's 0600 would hide results from other users
-            json.dump(to_standard_json(payload), f, indent=1, allow_nan=False)
+            write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def write_json_atomic(path: Path, payload: dict) -> None:
+    """``payload`` as standard JSON (no NaN), replaced atomically (:func:`replace_atomically`)."""
+    replace_atomically(path, lambda f: json.dump(to_standard_json(payload), f, indent=1, allow_nan=False))
 
 
 def task_file_digest(task: TaskSpec) -> str | None:

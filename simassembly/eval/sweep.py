@@ -30,8 +30,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
-import tempfile
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import closing
@@ -46,8 +44,8 @@ from ..policies import make_policy, options_tuple
 from ..tasks import TaskSpec, get_task, task_names
 from .backends import check_backend, open_pool
 from .metrics import aligned_truth, success_interval
-from .pose_benchmark import test_data
-from .results import INFRASTRUCTURE_FAILURES, to_standard_json
+from .pose_benchmark import held_out_data
+from .results import INFRASTRUCTURE_FAILURES, replace_atomically, to_standard_json
 from .runner import TrialJob, execute_jobs
 from .trial import TrialResult
 
@@ -307,24 +305,6 @@ def save_store(path: Path, task: TaskSpec, records: Iterable[TrialRecord]) -> No
     replace_atomically(path, lambda f: f.write(text))
 
 
-def replace_atomically(path: Path, write: Callable[[io.TextIOBase | io.BufferedIOBase], object], binary: bool = False) -> None:
-    """Write ``path`` through ``write(file)`` into a temp file beside it, fsync, then rename over it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"newline": ""})) as f:
-            os.fchmod(f.fileno(), 0o666 & ~umask)
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 # ------------------------------------------------------------------------------------------- aggregation
 @dataclass(frozen=True)
 class LevelRow:
@@ -463,7 +443,7 @@ def learned_relative_errors(task_name: str, shapes: int, data_dir: Path, policy_
     except SimAssemblyError as exc:
         return LearnedErrors(policy_name, note=f"no {policy_name} errors: {exc}")
     try:
-        data = test_data(task.name, shapes, data_dir)
+        data = held_out_data(task.name, shapes, data_dir)
         both, b_only, axial, lateral = [], [], [], []
         for i, shape_seed in enumerate(data["shape_seed"]):
             pred = policy.predict(data["cam_cloud_a"][i].astype(np.float64), data["cam_cloud_b"][i].astype(np.float64))

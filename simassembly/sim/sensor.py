@@ -384,14 +384,21 @@ _KINECT_F_PX = 580.0  # Kinect v1 depth camera, 640x480
 _NGUYEN_LATERAL_PX = 0.8  # Kinect v1 lateral noise at normal incidence [px] (Nguyen et al. 2012, Eq. 1)
 _NGUYEN_ANGLE_COEFF = 1e-4  # [m^1.5] (Nguyen et al. 2012, Eq. 3's incidence term)
 
+
+
+def _real_camera(**params: float) -> SensorModel:
+    """A real camera's model: Nguyen et al.'s incidence term and the depth filter above, shared by every preset
+    below, and ``params`` for the rest."""
+    return SensorModel(axial_angle_coeff=_NGUYEN_ANGLE_COEFF, depth_filter=REAL_CAMERA_FILTER, **params)
+
+
 register_sensor("ideal", IDEAL, "the exact render: no noise, no invalid pixels, exact extrinsics", "none")
 register_sensor(
     "realistic",
-    SensorModel(axial_sigma=(0.0, 0.0, 0.08 / (_D415_F_PX * 0.055)), axial_angle_coeff=_NGUYEN_ANGLE_COEFF,
-                correlation_rad=0.008, lateral_sigma_rad=_NGUYEN_LATERAL_PX / _KINECT_F_PX, flying_fraction=0.3,
-                edge_missing_fraction=0.2, baseline_m=0.055, max_incidence_rad=math.radians(75), depth_step_m=0.001,
-                min_range_m=0.3, max_range_m=3.0, extrinsic_translation_m=0.002, extrinsic_rotation_rad=math.radians(0.2),
-                depth_filter=REAL_CAMERA_FILTER),
+    _real_camera(axial_sigma=(0.0, 0.0, 0.08 / (_D415_F_PX * 0.055)), correlation_rad=0.008,
+                 lateral_sigma_rad=_NGUYEN_LATERAL_PX / _KINECT_F_PX, flying_fraction=0.3, edge_missing_fraction=0.2,
+                 baseline_m=0.055, max_incidence_rad=math.radians(75), depth_step_m=0.001, min_range_m=0.3,
+                 max_range_m=3.0, extrinsic_translation_m=0.002, extrinsic_rotation_rad=math.radians(0.2)),
     "an Intel RealSense D415-class active stereo camera at 1280x720: 1.4 mm axial noise at 1 m, 2 mm / 0.2° calibration",
     "axial: Intel's stereo RMS formula σ_z = z² s / (f b) with subpixel s = 0.08 px (Grunnet-Jepsen et al., 'Tuning "
     "depth cameras for best performance'), f = 1004.6 px (1280 px across the D415's 65° field of view), b = 55 mm; "
@@ -400,11 +407,10 @@ register_sensor(
 )
 register_sensor(
     "harsh",
-    SensorModel(axial_sigma=(0.001063, 0.0007278, 0.003949), axial_angle_coeff=_NGUYEN_ANGLE_COEFF,
-                correlation_rad=0.012, lateral_sigma_rad=_NGUYEN_LATERAL_PX / _D435_F_PX, flying_fraction=0.5,
-                edge_missing_fraction=0.3, baseline_m=0.050, max_incidence_rad=math.radians(70), depth_step_m=0.001,
-                min_range_m=0.3, max_range_m=3.0, extrinsic_translation_m=0.005, extrinsic_rotation_rad=math.radians(0.5),
-                depth_filter=REAL_CAMERA_FILTER),
+    _real_camera(axial_sigma=(0.001063, 0.0007278, 0.003949), correlation_rad=0.012,
+                 lateral_sigma_rad=_NGUYEN_LATERAL_PX / _D435_F_PX, flying_fraction=0.5, edge_missing_fraction=0.3,
+                 baseline_m=0.050, max_incidence_rad=math.radians(70), depth_step_m=0.001, min_range_m=0.3,
+                 max_range_m=3.0, extrinsic_translation_m=0.005, extrinsic_rotation_rad=math.radians(0.5)),
     "an Intel RealSense D435 as measured on a mobile robot (5.7 mm axial noise at 1 m), poorly calibrated (5 mm / 0.5°)",
     "axial: Ahn, Chae, Noh, Nam & Hong 2019, 'Analysis and noise modeling of the Intel RealSense D435 for mobile "
     "robots', Eq. 2 at normal incidence, σ_z = 0.001063 + 0.0007278 z + 0.003949 z² [m] (their hand-set incidence "
@@ -413,11 +419,10 @@ register_sensor(
 )
 register_sensor(
     "kinect_v1",
-    SensorModel(axial_sigma=(0.0012 + 0.0019 * 0.4**2, -2 * 0.4 * 0.0019, 0.0019), axial_angle_coeff=_NGUYEN_ANGLE_COEFF,
-                correlation_rad=0.008, lateral_sigma_rad=_NGUYEN_LATERAL_PX / _KINECT_F_PX, flying_fraction=0.3,
-                edge_missing_fraction=0.3, baseline_m=0.075, max_incidence_rad=math.radians(75),
-                inverse_depth_step=0.125 / (_KINECT_F_PX * 0.075), min_range_m=0.5, max_range_m=4.0,
-                extrinsic_translation_m=0.002, extrinsic_rotation_rad=math.radians(0.2), depth_filter=REAL_CAMERA_FILTER),
+    _real_camera(axial_sigma=(0.0012 + 0.0019 * 0.4**2, -2 * 0.4 * 0.0019, 0.0019), correlation_rad=0.008,
+                 lateral_sigma_rad=_NGUYEN_LATERAL_PX / _KINECT_F_PX, flying_fraction=0.3, edge_missing_fraction=0.3,
+                 baseline_m=0.075, max_incidence_rad=math.radians(75), inverse_depth_step=0.125 / (_KINECT_F_PX * 0.075),
+                 min_range_m=0.5, max_range_m=4.0, extrinsic_translation_m=0.002, extrinsic_rotation_rad=math.radians(0.2)),
     "a Microsoft Kinect v1 structured-light camera: 1.9 mm axial noise at 1 m, 1/8 px disparity steps (2.9 mm at 1 m)",
     "axial and lateral: Nguyen, Izadi & Lovell 2012, 'Modeling Kinect sensor noise for improved 3D reconstruction and "
     "tracking', σ_z = 0.0012 + 0.0019 (z - 0.4)² + 0.0001 θ² / (√z (π/2 - θ)²) [m] (Eq. 3), σ_L = 0.8 px (Eq. 1 at "
