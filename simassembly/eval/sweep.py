@@ -31,7 +31,7 @@ import csv
 import io
 import math
 from collections import Counter
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import closing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,9 +60,10 @@ STORE_VERSION = 1
 
 
 # ------------------------------------------------------------------------------------------- config
-def parse_levels(text: str, flag: str) -> tuple[float, ...]:
-    """``"0,2,5"`` -> (0.0, 2.0, 5.0): finite, >= 0, distinct; a ConfigError names the bad value and ``flag``."""
-    unit = "mm" if "pose" in flag else "deg"
+def parse_levels(text: str, flag: str, unit: str | None = None) -> tuple[float, ...]:
+    """``"0,2,5"`` -> (0.0, 2.0, 5.0): finite, >= 0, distinct; a ConfigError names the bad value, ``flag`` and
+    ``unit`` (default: mm for --pose-noise, deg otherwise)."""
+    unit = unit or ("mm" if "pose" in flag else "deg")
     parts = [p.strip() for p in str(text).split(",")]
     out: list[float] = []
     for p in parts:
@@ -77,6 +78,27 @@ def parse_levels(text: str, flag: str) -> tuple[float, ...]:
             raise ConfigError(f"{flag} {text!r}: level {p!r} is given twice")
         out.append(v)
     return tuple(sorted(out))
+
+
+def check_tasks(tasks: Sequence[str]) -> None:
+    """At least one task, each known and named once; a ConfigError names the bad one and the valid choices."""
+    known = task_names()
+    if not tasks:
+        raise ConfigError(f"--task: give at least one; valid choices: {', '.join(known)}")
+    for t in tasks:
+        if t not in known:
+            raise UnknownNameError("task", t, known)
+    dup = [t for t in tasks if list(tasks).count(t) > 1]
+    if dup:
+        raise ConfigError(f"--task {dup[0]}: given twice")
+
+
+def check_trials_and_seed(trials: object, seed: object) -> None:
+    """``trials`` an integer >= 1 and ``seed`` one >= 0 (booleans are not integers here)."""
+    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
+        raise ConfigError(f"--trials {trials!r}: must be an integer >= 1")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"--seed {seed!r}: must be an integer >= 0")
 
 
 @dataclass(frozen=True)
@@ -96,24 +118,13 @@ class SweepConfig:
     shapes: int = 20  # test shapes for the learned policy's errors
 
     def __post_init__(self) -> None:
-        known = task_names()
-        if not self.tasks:
-            raise ConfigError(f"--task: give at least one; valid choices: {', '.join(known)}")
-        for t in self.tasks:
-            if t not in known:
-                raise UnknownNameError("task", t, known)
-        dup = [t for t in self.tasks if self.tasks.count(t) > 1]
-        if dup:
-            raise ConfigError(f"--task {dup[0]}: given twice")
+        check_tasks(self.tasks)
         if not self.translation_mm and not self.rotation_deg:
             raise ConfigError("give --pose-noise and/or --rotation-noise: the error levels to sweep, e.g. --pose-noise 0,2,5,10,20")
         for name, levels in (("--pose-noise", self.translation_mm), ("--rotation-noise", self.rotation_deg)):
             if any(not math.isfinite(v) or v < 0 for v in levels) or len(set(levels)) != len(levels):
                 raise ConfigError(f"{name} {levels}: levels must be distinct finite numbers >= 0")
-        if isinstance(self.trials, bool) or not isinstance(self.trials, int) or self.trials < 1:
-            raise ConfigError(f"--trials {self.trials!r}: must be an integer >= 1")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ConfigError(f"--seed {self.seed!r}: must be an integer >= 0")
+        check_trials_and_seed(self.trials, self.seed)
         check_backend(self.backend, self.workers, self.address)
         if self.shapes < 1:
             raise ConfigError(f"--shapes {self.shapes}: must be >= 1")
@@ -268,8 +279,9 @@ def store_key(task: TaskSpec) -> dict:
             "noise_on": NOISE_ON, "split": "test"}
 
 
-def load_store(path: Path, task: TaskSpec) -> list[TrialRecord]:
-    """The trials stored in ``path`` (none if absent); a ConfigError names a file of another task, policy or task file."""
+def read_trial_store(path: Path, key: Mapping[str, object]) -> list:
+    """The raw trial entries of the store ``path`` (none if absent); a ConfigError names a file that is not a
+    store or whose key differs from ``key`` (another task file, policy, checkpoint, sensor...)."""
     import json
 
     if not path.exists():
@@ -281,13 +293,29 @@ def load_store(path: Path, task: TaskSpec) -> list[TrialRecord]:
     if not isinstance(raw, dict) or not isinstance(raw.get("trials"), list):
         raise ConfigError(f"{path}: not a sweep's trial file (expected an object with 'key' and 'trials'); "
                           "move it away or pass --fresh")
-    want = store_key(task)
     have = raw.get("key") if isinstance(raw.get("key"), dict) else {}
-    diff = [f"{k}: {have.get(k)!r} in the file, {v!r} now" for k, v in want.items() if have.get(k) != v]
+    diff = [f"{k}: {have.get(k)!r} in the file, {v!r} now" for k, v in key.items() if have.get(k) != v]
+    diff += [f"{k}: {have[k]!r} in the file, absent now" for k in have if k not in key]
     if diff:
         raise ConfigError(f"{path} holds trials of another sweep ({'; '.join(diff)}); they are not comparable: "
                           "pass --fresh to discard them, or another --out")
-    records = [TrialRecord.from_json(t, f"{path}: trials[{i}]") for i, t in enumerate(raw["trials"])]
+    return raw["trials"]
+
+
+def write_trial_store(path: Path, key: Mapping[str, object], trials: Iterable[dict]) -> None:
+    """``{"key": key, "trials": [...]}`` with one trial a line (the store is committed: diffs stay readable),
+    replaced atomically."""
+    import json
+
+    lines = ",\n".join(json.dumps(to_standard_json(t), allow_nan=False) for t in trials)
+    text = f'{{"key": {json.dumps(to_standard_json(dict(key)))},\n"trials": [\n{lines}\n]}}\n'
+    replace_atomically(path, lambda f: f.write(text))
+
+
+def load_store(path: Path, task: TaskSpec) -> list[TrialRecord]:
+    """The trials stored in ``path`` (none if absent); a ConfigError names a file of another task, policy or task file."""
+    raw = read_trial_store(path, store_key(task))
+    records = [TrialRecord.from_json(t, f"{path}: trials[{i}]") for i, t in enumerate(raw)]
     seen: set[tuple[float, float, int]] = set()
     for i, r in enumerate(records):
         if (r.mm, r.deg, r.seed) in seen:
@@ -297,12 +325,7 @@ def load_store(path: Path, task: TaskSpec) -> list[TrialRecord]:
 
 
 def save_store(path: Path, task: TaskSpec, records: Iterable[TrialRecord]) -> None:
-    import json
-
-    rows = sorted(records, key=lambda r: (r.mm, r.deg, r.seed))
-    trials = ",\n".join(json.dumps(to_standard_json(r.to_json()), allow_nan=False) for r in rows)  # one trial a line
-    text = f'{{"key": {json.dumps(store_key(task))},\n"trials": [\n{trials}\n]}}\n'
-    replace_atomically(path, lambda f: f.write(text))
+    write_trial_store(path, store_key(task), (r.to_json() for r in sorted(records, key=lambda r: (r.mm, r.deg, r.seed))))
 
 
 # ------------------------------------------------------------------------------------------- aggregation

@@ -1,0 +1,270 @@
+"""Sensor-noise curves: flags and their exit codes, the store's key (policy fingerprint, sensor preset), the
+aggregation and the files from a fake trial function, and (slow) a tiny learned sweep and its resume."""
+
+import csv
+import json
+import math
+
+import pytest
+
+import simassembly.eval.sensor_sweep as sensor_lib
+from simassembly.errors import ConfigError
+from simassembly.eval.metrics import success_interval
+from simassembly.eval.sensor_sweep import (
+    SensorSweepConfig,
+    SensorTrialRecord,
+    half_success_scale,
+    load_store,
+    prepare,
+    run_sensor_sweep,
+    save_store,
+    scale_row,
+    store_key,
+    task_rows,
+)
+from simassembly.eval.trial import TrialResult
+from simassembly.sim.sensor import get_sensor
+from simassembly.sweep import main as sweep_main
+from simassembly.sweep import parse_args
+from simassembly.tasks import get_task
+
+
+@pytest.fixture
+def no_trials(monkeypatch):
+    """Any trial the sweep starts fails the test: bad input must exit before the first one."""
+    def refuse(**kwargs):
+        raise AssertionError("a trial was started")
+
+    monkeypatch.setattr(sensor_lib, "execute_jobs", refuse)
+
+
+# ------------------------------------------------------------------------------------------- flags
+@pytest.mark.parametrize("args, named", [
+    (["--sensor", "lidar"], ["lidar", "realistic", "harsh", "kinect_v1"]),
+    (["--sensor", "ideal"], ["--sensor ideal", "no noise", "realistic", "harsh"]),
+    (["--sensor-noise", "0,-1"], ["--sensor-noise", "-1", ">= 0"]),
+    (["--sensor-noise", "0,x"], ["--sensor-noise", "'x'", "not a number"]),
+    (["--sensor-noise", "1,1"], ["--sensor-noise", "given twice"]),
+    (["--policy", "twobytoo"], ["twobytoo", "twobytwo", "oracle", "remote://"]),
+    (["--policy", "noisy-oracle"], ["noisy-oracle", "--pose-noise", "twobytwo", "oracle"]),
+    (["--pose-noise", "0,5"], ["--sensor-noise with --pose-noise"]),
+    (["--rotation-noise", "5"], ["--sensor-noise with --rotation-noise"]),
+    (["--shapes", "5"], ["--sensor-noise with --shapes"]),
+    (["--policy", "oracle", "--checkpoint-dir", "."], ["--checkpoint-dir", "only for a learned policy", "twobytwo"]),
+    (["--checkpoint-dir", "no/such/folder"], ["--checkpoint-dir no/such/folder", "not a folder"]),
+    (["--task", "toast"], ["toast", "cup", "plug"]),
+    (["--policy-opt", "threads"], ["--policy-opt", "'threads'", "KEY=VALUE"]),
+])
+def test_bad_flags_exit_2_naming_the_value_before_any_trial(args, named, capsys, tmp_path, no_trials):
+    opts = {"--task": "cup", "--sensor-noise": "0,1", "--trials": "2", "--out": str(tmp_path / "out")}
+    extra = []
+    for flag, value in zip(args[::2], args[1::2], strict=True):  # a flag of args replaces the default one
+        if flag in opts:
+            opts[flag] = value
+        else:
+            extra += [flag, value]
+    assert sweep_main([*(x for kv in opts.items() for x in kv), *extra]) == 2
+    err = capsys.readouterr().err
+    for word in named:
+        assert word in err, (word, err)
+    if "twobytoo" in args:
+        assert "noisy-oracle" not in err  # refused, so not offered
+    assert not (tmp_path / "out").exists()
+
+
+def test_sensor_flags_need_sensor_noise(capsys, tmp_path, no_trials):
+    for flag, value in (("--sensor", "harsh"), ("--policy", "oracle"), ("--checkpoint-dir", str(tmp_path))):
+        assert sweep_main(["--task", "cup", "--pose-noise", "0", flag, value, "--trials", "1", "--out", str(tmp_path / "o")]) == 2
+        assert f"{flag}: only with --sensor-noise" in capsys.readouterr().err
+
+
+def test_a_missing_checkpoint_in_checkpoint_dir_exits_2_naming_it(capsys, tmp_path, no_trials):
+    assert sweep_main(["--task", "cup", "--sensor-noise", "0", "--checkpoint-dir", str(tmp_path), "--trials", "1",
+                       "--out", str(tmp_path / "out")]) == 2
+    assert str(tmp_path / "cup.pt") in capsys.readouterr().err
+
+
+def test_parse_defaults_and_checkpoint_dir_per_task(tmp_path):
+    cfg, fresh = parse_args(["--task", "cup", "--task", "plug", "--sensor-noise", "2,0,0.5", "--trials", "3",
+                             "--checkpoint-dir", str(tmp_path)])
+    assert isinstance(cfg, SensorSweepConfig) and not fresh
+    assert (cfg.levels, cfg.sensor, cfg.policy, str(cfg.out)) == ((0.0, 0.5, 2.0), "realistic", "twobytwo", "results/sensor_noise")
+    assert dict(cfg.options_for("plug")) == {"checkpoint": str(tmp_path / "plug.pt")}
+    assert "--checkpoint-dir" in cfg.command() and "--sensor-noise 0,0.5,2" in cfg.command()
+    with pytest.raises(ConfigError, match="give one"):
+        SensorSweepConfig(tasks=("cup",), scales=(1.0,), checkpoint_dir=tmp_path, policy_options=(("checkpoint", "x.pt"),))
+
+
+# ------------------------------------------------------------------------------------------- the store's key
+def _cfg(tmp_path, **kw):
+    return SensorSweepConfig(**{"tasks": ("cup",), "scales": (0.0, 1.0), "trials": 2, "out": tmp_path, **kw})
+
+
+def _record(k, seed, failure=None, est=1.0):
+    return SensorTrialRecord(k, seed, 100 + seed, failure is None, failure, "assembled" if failure is None else "released",
+                             2.0, 1.0, est, 0.5, 2 * est, 1.0)
+
+
+def test_store_is_keyed_by_the_policy_fingerprint_and_the_sensor(tmp_path):
+    task = get_task("cup")
+    cfg = _cfg(tmp_path)
+    key = store_key(task, cfg, "a" * 64)
+    records = [_record(0.0, 0), _record(1.0, 0, "lid_not_seated"), _record(1.0, 1, "policy_error")]
+    save_store(tmp_path / "cup.json", key, records)
+    assert load_store(tmp_path / "cup.json", key) == records[:2]  # a policy error runs again
+    with pytest.raises(ConfigError, match="policy_fingerprint.*'aaaa.*'bbbb.*--fresh"):  # another checkpoint
+        load_store(tmp_path / "cup.json", store_key(task, cfg, "b" * 64))
+    with pytest.raises(ConfigError, match="sensor: 'realistic' in the file, 'harsh' now"):
+        load_store(tmp_path / "cup.json", store_key(task, _cfg(tmp_path, sensor="harsh"), "a" * 64))
+    assert store_key(task, cfg, "a" * 64)["sensor_sha256"] != store_key(task, _cfg(tmp_path, sensor="kinect_v1"), "a" * 64)["sensor_sha256"]
+    # the checkpoint's path does not key the store (its bytes do, through the fingerprint): a copy elsewhere is the same model
+    assert store_key(task, _cfg(tmp_path, checkpoint_dir=tmp_path), "a" * 64) == key
+    assert store_key(task, _cfg(tmp_path, policy_options=(("threads", "2"),)), "a" * 64) != key
+
+
+def test_a_tolerance_store_is_not_taken_for_a_sensor_store(tmp_path):
+    from simassembly.eval.sweep import TrialRecord
+    from simassembly.eval.sweep import save_store as save_tolerance
+
+    task = get_task("cup")
+    save_tolerance(tmp_path / "cup.json", task, [TrialRecord(0, 0, 0, 100, True, None, "assembled", 0, 1, 1)])
+    with pytest.raises(ConfigError, match="another sweep.*policy: 'noisy-oracle' in the file"):
+        load_store(tmp_path / "cup.json", store_key(task, _cfg(tmp_path), "a" * 64))
+
+
+def test_prepare_keys_by_the_built_policy(tmp_path):
+    states = prepare(_cfg(tmp_path, policy="oracle"))
+    s = states["cup"]
+    assert s.uses_ground_truth and s.key["policy_fingerprint"] is None and s.key["policy"] == "oracle"
+    assert s.key["task_file_sha256"] == get_task("cup").sha256 and s.records == []
+
+
+def test_record_json_round_trip_and_malformed_records(tmp_path):
+    r = SensorTrialRecord(0.5, 3, 7, False, "policy_error", "none", math.nan, math.nan, math.nan, math.nan, math.nan, math.nan)
+    d = json.loads(json.dumps(r.to_json()))
+    back = SensorTrialRecord.from_json(d, "x")
+    assert back.scale == 0.5 and back.failure == "policy_error" and math.isnan(back.pred_err_a_mm)
+    with pytest.raises(ConfigError, match="malformed"):
+        SensorTrialRecord.from_json({**d, "scale": -1}, "x")
+    with pytest.raises(ConfigError, match="malformed"):
+        SensorTrialRecord.from_json({**d, "success": True}, "x")  # success with a failure named
+    with pytest.raises(ConfigError, match="exactly"):
+        SensorTrialRecord.from_json({**d, "extra": 1}, "x")
+
+
+# ------------------------------------------------------------------------------------------- aggregation
+@pytest.mark.parametrize("k, n", [(0, 10), (3, 10), (10, 10), (1, 2)])
+def test_rows_count_successes_with_clopper_pearson_intervals(k, n):
+    records = [_record(1.0, s, None if s < k else "dropped") for s in range(n)] + [_record(1.0, n + 5, "dropped")]
+    row = scale_row("cup", 1.0, records, range(n))  # the seed outside 0..n-1 is not counted
+    assert (row.n, row.successes, row.failures) == (n, k, {"dropped": n - k} if k < n else {})
+    assert row.ci == success_interval(k, n)
+
+
+def test_half_success_scale_texts():
+    rows = [scale_row("cup", kk, [_record(kk, s, None if s < good else "dropped") for s in range(10)], range(10))
+            for kk, good in ((0.0, 9), (1.0, 7), (2.0, 1))]
+    assert half_success_scale(rows) == f"K = {1 + 0.2 / 0.6:.2f}"
+    assert half_success_scale(rows[:2]) == "not reached (> K = 1)"
+    assert half_success_scale(rows[2:]) == "below 50% at K = 2"
+
+
+def _fake_result(job):
+    """A trial whose outcome depends on the sensor it was handed: any noise fails odd seeds (cheap, no physics)."""
+    ok = job.sensor.is_ideal or job.seed % 2 == 0
+    est = 0.0 if job.sensor.is_ideal else 1000 * job.sensor.extrinsic_translation_m  # [mm]
+    return TrialResult(task=job.task.name, policy=job.policy, seed=job.seed, shape_seed=100 + job.seed, success=ok,
+                       failure=None if ok else "lid_not_seated", detail="", t_err_mm=1.0, r_err_deg=1.0,
+                       pred_err_a_mm=est, pred_err_a_deg=0.0, pred_err_b_mm=est, pred_err_b_deg=0.0,
+                       stage="assembled" if ok else "released")
+
+
+@pytest.fixture
+def fake_trials(monkeypatch):
+    ran = []
+
+    def fake(jobs, workers, on_result, pool=None):
+        for job in jobs:
+            ran.append(job)
+            on_result(job, _fake_result(job))
+
+    monkeypatch.setattr(sensor_lib, "execute_jobs", fake)
+    return ran
+
+
+def test_fake_sweep_writes_rows_summary_and_resumes(tmp_path, fake_trials, monkeypatch):
+    out = tmp_path / "curves"
+    cfg = _cfg(out, policy="oracle", scales=(0.0, 0.5, 2.0), trials=4)
+    states = prepare(cfg)
+    run_sensor_sweep(cfg, states)
+    # every job carries the scaled preset: K = 0 the ideal render, K = 2 twice the calibration error
+    models = {(j.seed, j.sensor.extrinsic_translation_m) for j in fake_trials}
+    assert {m for _, m in models} == {0.0, 0.5 * 0.002, 2 * 0.002} and len(fake_trials) == 12
+    with open(out / "cup.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["scale"], r["successes"], r["n"]) for r in rows] == [("0", "4", "4"), ("0.5", "2", "4"), ("2", "2", "4")]
+    assert rows[2]["fail_lid_not_seated"] == "2" and rows[0]["fail_lid_not_seated"] == "0"
+    assert rows[2]["est_err_a_mm_median"] == "4.00" and rows[1]["sensor"] == "realistic"
+    lo, hi = success_interval(2, 4)
+    assert (float(rows[1]["ci_lo"]), float(rows[1]["ci_hi"])) == (round(lo, 4), round(hi, 4))
+    summary = (out / "summary.md").read_text()
+    assert "| cup | 4/4 | 2/4 | 2/4 | not reached (> K = 2) |" in summary
+    assert f"| cup | 2 | 2/4 | {100 * lo:.0f}-{100 * hi:.0f}% | lid_not_seated 2 |" in summary
+    assert "never reads the camera clouds" in summary  # the oracle's curve is flat by construction
+    assert (out / "cup.png").stat().st_size > 5_000
+    assert sorted(p.name for p in out.iterdir()) == ["cup.csv", "cup.json", "cup.png", "summary.md"]
+
+    monkeypatch.setattr(sensor_lib, "plot_task", lambda *a: None)  # plotted above; the rest is about the store
+    fake_trials.clear()
+    run_sensor_sweep(cfg, prepare(cfg))  # the same sweep again: nothing to run
+    assert fake_trials == []
+    bigger = _cfg(out, policy="oracle", scales=(0.0, 0.5, 2.0, 1.0), trials=5)
+    run_sensor_sweep(bigger, prepare(bigger))  # a new level and a new seed: only what is missing
+    assert sorted((j.seed, j.sensor == get_sensor("realistic", 1.0)) for j in fake_trials) == \
+        [(0, True), (1, True), (2, True), (3, True), (4, False), (4, False), (4, False), (4, True)]
+
+
+def test_an_interrupted_sweep_keeps_its_finished_trials(tmp_path, monkeypatch):
+    def two_then_interrupt(jobs, workers, on_result, pool=None):
+        for i, job in enumerate(jobs):
+            if i == 2:
+                raise KeyboardInterrupt
+            on_result(job, _fake_result(job))
+
+    monkeypatch.setattr(sensor_lib, "execute_jobs", two_then_interrupt)
+    cfg = _cfg(tmp_path, policy="oracle")
+    with pytest.raises(KeyboardInterrupt):
+        run_sensor_sweep(cfg, prepare(cfg))
+    assert [(r.scale, r.seed) for r in prepare(cfg)["cup"].records] == [(0.0, 0), (0.0, 1)]
+    assert task_rows(cfg, "cup", prepare(cfg)["cup"].records)[0].n == 2
+
+
+# ------------------------------------------------------------------------------------------- end to end
+@pytest.mark.slow
+def test_tiny_learned_sweep_writes_its_rows_and_resumes_without_new_trials(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "sensor"
+    args = ["--task", "cup", "--sensor-noise", "0,1", "--sensor", "realistic", "--policy", "twobytwo", "--trials", "2",
+            "--out", str(out)]
+    assert sweep_main(args) == 0
+    with open(out / "cup.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["scale"], r["n"]) for r in rows] == [("0", "2"), ("1", "2")]
+    assert all(0 <= int(r["successes"]) <= 2 and r["est_err_a_mm_median"] for r in rows)
+    store = json.loads((out / "cup.json").read_text())
+    assert len(store["key"]["policy_fingerprint"]) == 64 and store["key"]["sensor"] == "realistic"
+    assert sorted((t["scale"], t["seed"]) for t in store["trials"]) == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    assert all(t["failure"] not in ("internal_error", "policy_error") for t in store["trials"])
+    # the ideal render's estimate differs from the noisy one's: the sensor reached the policy
+    by = {(t["scale"], t["seed"]): t for t in store["trials"]}
+    assert by[(0, 0)]["pred_err_a_mm"] != by[(1, 0)]["pred_err_a_mm"]
+    assert "| cup |" in (out / "summary.md").read_text() and "cup: K=0" in capsys.readouterr().out
+
+    ran = []
+
+    def counting(jobs, workers, on_result, pool=None):
+        ran.extend(jobs)
+
+    monkeypatch.setattr(sensor_lib, "execute_jobs", counting)
+    before = (out / "cup.json").read_text()
+    assert sweep_main(args) == 0
+    assert ran == [] and (out / "cup.json").read_text() == before
