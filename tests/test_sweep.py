@@ -248,16 +248,16 @@ def test_placement_error_of_estimates():
 @pytest.mark.slow
 def test_tiny_sweep_large_error_fails_where_none_succeeds(tmp_path, monkeypatch, capsys):
     out = tmp_path / "tolerance"
-    args = ["--task", "cup", "--pose-noise", "0,40", "--trials", "2", "--out", str(out),
+    args = ["--task", "cup", "--pose-noise", "0,80", "--trials", "2", "--out", str(out),
             "--data", str(tmp_path / "data"), "--shapes", "2"]
     assert sweep_main(args) == 0
     with open(out / "cup.csv", newline="") as f:
         rows = {r["level"]: r for r in csv.DictReader(f)}
-    assert set(rows) == {"0", "40"} and all(r["axis"] == "translation" and r["n"] == "2" for r in rows.values())
-    assert rows["0"]["successes"] == "2" and rows["40"]["successes"] == "0"
+    assert set(rows) == {"0", "80"} and all(r["axis"] == "translation" and r["n"] == "2" for r in rows.values())
+    assert rows["0"]["successes"] == "2" and rows["80"]["successes"] == "0"
     trials = json.loads((out / "cup.json").read_text())["trials"]
-    assert sorted((t["mm"], t["seed"]) for t in trials) == [(0, 0), (0, 1), (40, 0), (40, 1)]
-    assert all(t["failure"] not in ("unreachable", "internal_error", "policy_error") for t in trials if t["mm"] == 40)
+    assert sorted((t["mm"], t["seed"]) for t in trials) == [(0, 0), (0, 1), (80, 0), (80, 1)]
+    assert all(t["failure"] not in ("unreachable", "internal_error", "policy_error") for t in trials if t["mm"] == 80)
     assert (out / "cup.png").stat().st_size > 10_000
     summary = (out / "summary.md").read_text()
     assert "| cup |" in summary and "not swept" in summary and "mm" in summary
@@ -273,4 +273,4 @@ def test_tiny_sweep_large_error_fails_where_none_succeeds(tmp_path, monkeypatch,
 
     monkeypatch.setattr(sweep_lib, "execute_jobs", counting)
     assert sweep_main([*args[:5], "3", *args[6:]]) == 0  # one more seed: only seed 2 at each level runs
-    assert sorted((j.seed, dict(j.policy_options)["pose_noise"]) for j in ran) == [(2, "0,0"), (2, "40,0")]
+    assert sorted((j.seed, dict(j.policy_options)["pose_noise"]) for j in ran) == [(2, "0,0"), (2, "80,0")]

@@ -72,7 +72,7 @@ def test_a_copy_of_a_shipped_task_loads(tmp_path):
         (GOOD.replace("height = [0.08, 0.11]", ""), "'height' has no range"),
         (GOOD.replace("height = [0.08, 0.11]", "height = [0.08, 0.11]\nrim_radius = [0.03, 0.04]"), "rim_radius"),
         (GOOD.replace("[physics]", "[physics]") + "\n[physics]\nnoslip_iterations = 1.5\n", "noslip_iterations"),
-        (GOOD + "\n[insertion]\nsearch_radius_mm = 500\n", "insertion.search_radius_mm"),
+        (GOOD.replace("search_radius_mm = 12.0", "search_radius_mm = 500"), "insertion.search_radius_mm"),
         ("bogus = 1\n" + GOOD, "bogus"),
         (GOOD.replace("[split]", "[split]\nvalid = [0, 3]"), "split.valid"),
         ("name = [", "cannot read"),

@@ -26,6 +26,18 @@ simulator state about A or B.
 6. *Retreat*: back out along the TCP's approach axis by the planner's retreat distance, from where
    the search left the arm (it no longer is where the plan's later waypoints assumed).
 
+The ``peck`` pattern (a task's ``[insertion] search_pattern``; lids, caps) replaces steps 3-4: a lid
+held by its knob turns in the hand when dragged over a rim, so instead of sliding, the TCP lifts
+``peck_lift`` off the contact, steps in the air to the next of :func:`search_points` (the spiral's
+points ``pitch`` apart, about the planned line, nearest first) and comes down again under the guard
+(``contact_lag``), towards ``overshoot`` past the estimated seat. A try where A stops within
+``entry_advance`` of the first contact's depth is blocked, and the next one is tried. One that goes
+deeper is in and ends the search; if it stopped short of ``verify_fraction`` of the estimated
+contact-to-seat distance (the lip in, jammed by a tilted estimate of B; or the estimate's depth is
+off), it first *tilts and drops*: the TCP tilts by ``tilt_steps_deg`` about the two directions
+normal to the axis, pushing after each, and ends at the tilt that went deepest. With no opening, A
+is released at the try that went deepest.
+
 Distances [m], speeds [m/s], times [s].
 """
 
@@ -38,7 +50,9 @@ from typing import ClassVar
 
 import numpy as np
 
+from ..errors import UnknownNameError
 from ..geometry import axis_angle_to_matrix, perpendicular_basis
+from ..tasks.spec import SEARCH_PATTERNS
 from .arm import Arm
 from .ik import IKSolver
 from .trajectory import Phase, Segment, Unstable, min_jerk, segment_setpoint
@@ -66,6 +80,25 @@ class SearchConfig:
     roll_steps_deg: tuple[float, ...] = (2.0, -2.0, 4.0, -4.0, 6.0, -6.0)
     back_off_time: float = 0.2  # [s] held at the spiral after a false entry before searching on
     max_false_entries: int = 6  # each failed push shoves A back in the hand a little: give up before it slips away
+    peck_lift: float = 0.003  # [m] the peck pattern lifts A this far back off the contact between tries
+    tilt_steps_deg: tuple[float, ...] = (3.0, -3.0, 6.0, -6.0)  # peck: tilts normal to the axis when A sticks part way in
+
+
+def search_points(radius: float, pitch: float) -> np.ndarray:
+    """Points (N, 2) [m] of an Archimedean spiral about the origin, ``pitch`` apart along it and between its
+    turns, out to ``radius`` [m]: the tries of the peck pattern, nearest first; the first is the origin.
+    Every point of the disc lies within about ``pitch / 2`` of one of them (plus the 2D packing excess)."""
+    if not (radius >= 0.0 and pitch > 0.0):
+        raise ValueError(f"search_points: radius {radius!r} m must be >= 0 and pitch {pitch!r} m > 0")
+    pts, theta, r = [(0.0, 0.0)], 0.0, 0.0
+    while True:
+        theta += pitch / max(r, 0.5 * pitch)  # arc step ~ pitch
+        r = pitch * theta / (2.0 * math.pi)
+        if r > radius:
+            return np.array(pts)
+        x, y = r * math.cos(theta), r * math.sin(theta)
+        if math.hypot(x - pts[-1][0], y - pts[-1][1]) >= 0.5 * pitch:  # the spiral's first step is short: skip it
+            pts.append((x, y))
 
 
 @dataclass
@@ -101,8 +134,13 @@ class GuardedInsertion:
     retreat_distance: float  # [m] back along the TCP's approach axis after the release
     release_swing: float = 0.0  # [m] the TCP follows the pads forward by this while they open
     config: SearchConfig = SearchConfig()
+    pattern: str = "spiral"  # one of SEARCH_PATTERNS: "spiral" slides over B's face; "peck" lifts, steps, lowers
 
     phases: ClassVar[tuple[Phase, ...]] = (Phase.INSERT, Phase.RELEASE, Phase.RETREAT)
+
+    def __post_init__(self) -> None:
+        if self.pattern not in SEARCH_PATTERNS:
+            raise UnknownNameError("search pattern", str(self.pattern), SEARCH_PATTERNS)
 
     @property
     def duration(self) -> float:
@@ -184,6 +222,88 @@ class GuardedInsertion:
                 q_a = q_b
             return None, None, q_a
 
+        stall = lambda cmd_axial: "stall" if cmd_axial - float(axis @ tcp()) > cfg.stall_lag else None  # noqa: E731
+
+        def roll_and_push(angle: float, R0: np.ndarray, about: np.ndarray = axis) -> tuple[str | None, str | None]:
+            """Turn the TCP to ``angle`` [rad] about the world direction ``about`` (default the insertion axis)
+            from ``R0``, over ``press_time`` and about the TCP, then push home."""
+            T = np.eye(4)
+            T[:3, :3] = axis_angle_to_matrix(about, angle) @ R0
+            T[:3, 3] = tcp()
+            q0 = arm.joint_positions()
+            q1 = ik.solve(T, q0)
+            if q1 is None:
+                return None, "ik"
+            n = max(1, int(round(cfg.press_time / dt)))
+            for k in range(1, n + 1):
+                bad = arm.step(q0 + (k / n) * (q1 - q0), g)
+                if bad:
+                    return bad, None
+            T[:3, 3] = tcp() + (a_seat + cfg.overshoot - float(axis @ tcp())) * axis
+            bad, why, _ = drive(T, q1, cfg.push_speed, stall)
+            return bad, why
+
+        def peck(d_c: float) -> _Outcome:
+            """The peck pattern (module docstring): A touched at depth ``d_c`` [m] along the axis, short of the seat."""
+            u, v = perpendicular_basis(axis, helper=np.array([0.0, 0.0, 1.0]), fallback=np.array([1.0, 0.0, 0.0]))
+            depth_needed = cfg.verify_fraction * (a_seat - d_c)
+            line = self.T_world_tcp_seat[:3, 3] - float(axis @ self.T_world_tcp_seat[:3, 3]) * axis  # the planned line, at depth 0
+            touched = lambda cmd_axial: "contact" if cmd_axial - float(axis @ tcp()) > cfg.contact_lag else None  # noqa: E731
+            points = search_points(self.radius, self.pitch)
+            best_advance, best = 0.0, 0  # the try that went deepest: where A is released if none goes in
+            tries = [*range(1, len(points)), None]  # the origin is where A touched first
+            for i in tries:
+                if i is None:  # no opening: go back to the deepest try, unless the last one was it
+                    if best == len(points) - 1:
+                        break
+                    i = best
+                x, y = points[i]
+                above = line + (d_c - cfg.peck_lift) * axis + x * u + y * v
+                for goal in (tcp() - cfg.peck_lift * axis, above):  # off the rim, then across in the air
+                    T = self.T_world_tcp_seat.copy()
+                    T[:3, 3] = goal
+                    bad, _, _ = drive(T, arm.joint_positions(), cfg.speed, lambda _: None)
+                    if bad:
+                        return _Outcome(bad, "unstable during the peck search", arm.joint_positions())
+                T = self.T_world_tcp_seat.copy()
+                T[:3, 3] = above + (a_seat + cfg.overshoot - float(axis @ above)) * axis
+                bad, why, _ = drive(T, arm.joint_positions(), cfg.push_speed, touched)
+                if bad:
+                    return _Outcome(bad, "unstable during the peck search", arm.joint_positions())
+                advance = float(axis @ tcp()) - d_c
+                if advance < cfg.entry_advance:  # blocked where it first touched: the lip is on the rim here
+                    if advance > best_advance + cfg.rock_gain:  # the same margin as the rocking's "deeper"
+                        best_advance, best = advance, i
+                    continue
+                # down past the rim: in. Short of the estimated seat it may be in part way and jammed, A tilted
+                # against B (a turned estimate): tilt-and-drop, pushing after each tilt about the two directions
+                # normal to the axis, ending at the tilt that went deepest. Seat estimates are off too (B's depth
+                # error), so a stop that no tilt deepens is home: stepping away would drag the lip over the rim.
+                tilted = ""
+                if advance < depth_needed:
+                    R0, deepest, best_tilt = self.T_world_tcp_seat[:3, :3], advance, (u, 0.0)
+                    for about, deg in ((w, d) for d in cfg.tilt_steps_deg for w in (u, v)):
+                        bad, _ = roll_and_push(math.radians(deg), R0, about)
+                        if bad:
+                            return _Outcome(bad, "unstable while tilting", arm.joint_positions())
+                        advance = float(axis @ tcp()) - d_c
+                        if advance >= depth_needed:
+                            best_tilt = (about, deg)
+                            break
+                        if advance > deepest + cfg.rock_gain:
+                            deepest, best_tilt = advance, (about, deg)
+                    else:
+                        bad, _ = roll_and_push(math.radians(best_tilt[1]), R0, best_tilt[0])
+                        if bad:
+                            return _Outcome(bad, "unstable while tilting", arm.joint_positions())
+                        advance = float(axis @ tcp()) - d_c
+                    tilted = f", tilted {best_tilt[1]:+.0f} deg" if best_tilt[1] else ", level (no tilt went deeper)"
+                return settle_here(f"in at peck {i} of {len(points) - 1}, {1000 * math.hypot(x, y):.1f} mm from the planned line{tilted}; "
+                                   f"{1000 * advance:.1f} mm past the first contact (estimated seat {1000 * (a_seat - d_c):.1f} mm)")
+            return settle_here(f"peck search found no opening within {1000 * self.radius:.1f} mm ({len(points) - 1} pecks); released "
+                               f"{1000 * float(np.hypot(*points[best])):.1f} mm from the planned line, "
+                               f"{1000 * best_advance:.1f} mm past the first contact")
+
         with arm.compliant(cfg.stiffness_scale):
             # --- 2. guarded straight move along the planned line
             n = max(1, int(math.ceil(seg.duration / dt)))
@@ -203,13 +323,15 @@ class GuardedInsertion:
             if a_seat - d_c < cfg.seat_tolerance:
                 return settle_here(f"seated on the straight line ({1000 * (a_seat - d_c):.1f} mm short of the estimate)")
 
+            if self.pattern == "peck":
+                return peck(d_c)
+
             # --- 3. press where it touched (the tips may be in the chamfer already), then spiral in the
             # plane normal to the axis, pressing lightly; 4. on an entry, push home and verify the depth
             u, v = perpendicular_basis(axis, helper=np.array([0.0, 0.0, 1.0]), fallback=np.array([1.0, 0.0, 0.0]))
             R = self.T_world_tcp_seat[:3, :3]
             centre = contact + cfg.preload * axis
             depth_needed = cfg.verify_fraction * (a_seat - d_c)  # A's travel from touching to seated, roughly
-            stall = lambda cmd_axial: "stall" if cmd_axial - float(axis @ tcp()) > cfg.stall_lag else None  # noqa: E731
             theta, r, t_search, false_entries = 0.0, 0.0, 0.0, 0
             q_a = arm.joint_positions()
             step_len = cfg.speed * dt * cfg.ik_every
@@ -219,24 +341,6 @@ class GuardedInsertion:
                 T[:3, :3] = R
                 T[:3, 3] = centre + radius * (math.cos(angle) * u + math.sin(angle) * v)
                 return T
-
-            def roll_and_push(angle: float, R0: np.ndarray) -> tuple[str | None, str | None]:
-                """Turn the TCP by ``angle`` about the insertion axis (over ``press_time``), then push home."""
-                T = np.eye(4)
-                T[:3, :3] = axis_angle_to_matrix(axis, angle) @ R0
-                T[:3, 3] = tcp()
-                q0 = arm.joint_positions()
-                q1 = ik.solve(T, q0)
-                if q1 is None:
-                    return None, "ik"
-                n = max(1, int(round(cfg.press_time / dt)))
-                for k in range(1, n + 1):
-                    bad = arm.step(q0 + (k / n) * (q1 - q0), g)
-                    if bad:
-                        return bad, None
-                T[:3, 3] = tcp() + (a_seat + cfg.overshoot - float(axis @ tcp())) * axis
-                bad, why, _ = drive(T, q1, cfg.push_speed, stall)
-                return bad, why
 
             press_ticks = int(round(cfg.press_time / (dt * cfg.ik_every)))
             k = 0

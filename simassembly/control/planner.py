@@ -242,7 +242,8 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
             steps.append(GuardedInsertion(insert=seg_insert, release=seg_release, retreat=seg_retreat,
                                           T_world_tcp_start=T_pre_ins, T_world_tcp_seat=T_place, axis=ins_world,
                                           radius=task.insertion.search_radius, pitch=task.insertion.search_pitch, ik=ik,
-                                          retreat_distance=cfg.retreat_distance, release_swing=swing, config=cfg.search))
+                                          retreat_distance=cfg.retreat_distance, release_swing=swing, config=cfg.search,
+                                          pattern=task.insertion.search_pattern))
         else:
             steps += [seg_insert, seg_release, seg_retreat]
         return Plan(steps=steps, T_a_tcp=T_a_tcp, T_world_tcp_grasp=T_grasp, T_world_tcp_place=T_place,

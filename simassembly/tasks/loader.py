@@ -29,7 +29,7 @@ TOP_KEYS = ("name", "description", "family", "mount", "shape", "split", "initial
 REQUIRED_KEYS = ("name", "family", "mount", "shape", "split", "success")
 GENERIC_SUCCESS_KEYS = ("max_translation_mm", "max_rotation_deg", "settle_s")
 CONTACT_SUCCESS_KEYS = ("rests_on_b", "max_penetration_mm")  # optional, any task: A rests on B (eval/checks.py)
-INSERTION_KEYS = ("search_radius_mm", "search_pitch_mm")
+INSERTION_KEYS = ("search_radius_mm", "search_pitch_mm", "search_pattern")
 _UNIT_SCALE = {"mm": 1e-3, "deg": math.pi / 180.0, "": 1.0}
 
 
@@ -143,10 +143,14 @@ def _insertion(raw: dict, where: str) -> InsertionSpec:
     ins = _table(raw, "insertion", where)
     _unknown("insertion", ins, INSERTION_KEYS, where)
     for k, v in ins.items():
-        if not _is_number(v) or not 0 <= v <= 50 or (k == "search_pitch_mm" and v <= 0):
+        if k != "search_pattern" and (not _is_number(v) or not 0 <= v <= 50 or (k == "search_pitch_mm" and v <= 0)):
             raise ConfigError(f"{where}: insertion.{k} = {v!r}: expected a number of mm in 0..50 (pitch > 0)")
-    return InsertionSpec(search_radius=float(ins.get("search_radius_mm", 0.0)) / 1000.0,
-                         search_pitch=float(ins.get("search_pitch_mm", 1.0)) / 1000.0)
+    try:  # InsertionSpec validates search_pattern
+        return InsertionSpec(search_radius=float(ins.get("search_radius_mm", 0.0)) / 1000.0,
+                             search_pitch=float(ins.get("search_pitch_mm", 1.0)) / 1000.0,
+                             search_pattern=ins.get("search_pattern", "spiral"))
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
 
 
 def parse_task(text: str, path: Path) -> TaskSpec:

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ..errors import ConfigError, UnknownNameError
 from ..families import ObjectPair, generate_pair
 
 if TYPE_CHECKING:
@@ -57,15 +58,34 @@ class PhysicsSpec:
     noslip_iterations: int = 0  # > 0 stops held/inserted parts from creeping (costs step time)
 
 
+SEARCH_PATTERNS = ("spiral", "peck")  # how a guarded insertion searches (control/insertion.py)
+
+
 @dataclass(frozen=True)
 class InsertionSpec:
     """How A goes in. ``search_radius`` 0: the planned straight line, stiff. > 0: a compliant, guarded
-    insertion that, when A meets B's face short of the estimated seat, spirals in the plane normal to
-    the insertion axis (pitch ``search_pitch``, out to ``search_radius``, [m]) pressing lightly until A
-    drops in: the peg-in-hole search a real arm runs when the holes are tighter than its pose estimate."""
+    insertion that, when A meets B short of the estimated seat, searches the plane normal to the
+    insertion axis out to ``search_radius`` [m] until A drops in: the search a real arm runs when the
+    fit is tighter than its pose estimate (docs/design.md, "Control"). ``search_pattern``:
 
-    search_radius: float = 0.0  # [m]
-    search_pitch: float = 0.001  # [m]
+    * ``spiral`` (pins in holes): slides A over B's face along an Archimedean spiral of pitch
+      ``search_pitch`` [m], pressing lightly, until the tips drop in;
+    * ``peck`` (a lid's lip into a rim, a cap onto a neck): lifts A off, steps to the next point of
+      that spiral (points ``search_pitch`` apart) and lowers it again under force guard, until it goes
+      down past the contact: no dragging over the rim, which would turn a lid held by its knob in the hand.
+    """
+
+    search_radius: float = 0.0  # [m], 0..0.05
+    search_pitch: float = 0.001  # [m], (0, 0.05]
+    search_pattern: str = "spiral"  # one of SEARCH_PATTERNS
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.search_radius <= 0.05:
+            raise ConfigError(f"insertion search_radius {self.search_radius!r} m: must be in 0..0.05 m")
+        if not 0.0 < self.search_pitch <= 0.05:
+            raise ConfigError(f"insertion search_pitch {self.search_pitch!r} m: must be in (0, 0.05] m")
+        if self.search_pattern not in SEARCH_PATTERNS:
+            raise UnknownNameError("insertion search_pattern", str(self.search_pattern), SEARCH_PATTERNS)
 
 
 @dataclass(frozen=True)
