@@ -69,7 +69,7 @@ def parse_args(argv: list[str] | None) -> tuple[RunConfig, dict, str | None]:
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument("--task", help=f"one of: {', '.join(task_names())}")
     which.add_argument("--pairs", metavar="DIR", help="a folder of mesh pair folders instead of a task: trial seed s uses "
-                       "the pair folder test[s % n] of the folders in sorted order (docs/design.md, \"Mesh pairs\")")
+                       "the pair folder test[s %% n] of the folders in sorted order (docs/design.md, \"Mesh pairs\")")
     p.add_argument("--policy", default="twobytwo",
                    help=f"one of: {', '.join(policy_choices())}; or package.module:Factory, or remote://HOST:PORT [twobytwo]")
     p.add_argument("--policy-opt", action="append", default=[], metavar="KEY=VALUE", help="a policy option (repeatable)")
