@@ -33,6 +33,7 @@ import argparse
 import contextlib
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from .errors import ConfigError, InfrastructureError, SimAssemblyError
@@ -124,59 +125,56 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     if isinstance(cfg, SensorSweepConfig):
-        return _sensor_main(cfg, sensor_states)
-    bar = None
-    try:
-        with contextlib.ExitStack() as locks:
-            for s in states.values():
-                locks.enter_context(ResultsLock(s.store))
+        done = _run_locked(cfg.out, [s.store for s in sensor_states.values()], "sensor sweep", lambda: None,
+                           lambda: sensor_sweep.missing_trials(cfg, sensor_states),
+                           lambda tick: sensor_sweep.run_sensor_sweep(cfg, sensor_states, on_progress=lambda *_: tick()))
+        if isinstance(done, int):
+            return done
+        for name, s in sensor_states.items():
+            rows = sensor_sweep.task_rows(cfg, name, s.records)
+            cells = ", ".join(f"K={r.scale:g} {r.successes}/{r.n}" for r in rows)
+            print(f"{name}: {cells}; success < 50% from {sensor_sweep.half_success_scale(rows) if rows else 'no level'}")
+    else:
+        def before_tolerance() -> None:
             for name, s in states.items():
                 s.learned = learned_relative_errors(name, cfg.shapes, cfg.data_dir)
                 shown = (f"median {s.learned.median('translation'):.1f} mm / {s.learned.median('rotation'):.1f} deg"
                          if s.learned.available else s.learned.note)
                 print(f"{name}: {s.learned.policy} A-in-B placement error {shown}", file=sys.stderr)
-            t0 = time.perf_counter()
-            todo = missing_trials(cfg, states)
-            from tqdm import tqdm
 
-            bar = tqdm(total=todo, desc="sweep", unit="trial", file=sys.stderr)
-            run_sweep(cfg, states, on_progress=lambda name, cond, rec: bar.update(1))
-            bar.close()
-    except (WorkerDiedError, InfrastructureError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_FAILED
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print(f"\ninterrupted: finished trials are kept in {cfg.out}; the same command continues", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    finally:
-        if bar is not None:
-            bar.close()
-    for name, s in states.items():
-        rows = task_rows(cfg, name, s.records)
-        points = ", ".join(f"{axis} {crossing(rows, axis).text(UNITS[axis], [r.level for r in rows if r.axis == axis])}"
-                           for axis in UNITS if cfg.axis_levels(axis))
-        print(f"{name}: 50% point {points}")
+        done = _run_locked(cfg.out, [s.store for s in states.values()], "sweep", before_tolerance,
+                           lambda: missing_trials(cfg, states),
+                           lambda tick: run_sweep(cfg, states, on_progress=lambda *_: tick()))
+        if isinstance(done, int):
+            return done
+        for name, s in states.items():
+            rows = task_rows(cfg, name, s.records)
+            points = ", ".join(f"{axis} {crossing(rows, axis).text(UNITS[axis], [r.level for r in rows if r.axis == axis])}"
+                               for axis in UNITS if cfg.axis_levels(axis))
+            print(f"{name}: 50% point {points}")
+    todo, seconds = done
     where = f"{cfg.workers or 'all'} workers" + (", on Ray" if cfg.backend == "ray" else "")
-    print(f"{todo} trials in {time.perf_counter() - t0:.0f} s ({where}); wrote {cfg.out}/summary.md")
+    print(f"{todo} trials in {seconds:.0f} s ({where}); wrote {cfg.out}/summary.md")
     return 0
 
 
-def _sensor_main(cfg: SensorSweepConfig, states: dict[str, sensor_sweep.TaskState]) -> int:
-    """The trials of a validated sensor-noise sweep (``eval/sensor_sweep.py``), then one line per task."""
+def _run_locked(out: Path, stores: list[Path], desc: str, before: Callable[[], None], missing: Callable[[], int],
+                run: Callable[[Callable[[], None]], None]) -> int | tuple[int, float]:
+    """Either sweep's trials with every store locked: ``before()``, then ``run(tick)`` with a progress bar of
+    ``missing()`` trials. Returns (trials run, seconds), or the exit code when it stopped: a dead worker or an
+    infrastructure fault, a config error found late, an interrupt (finished trials are kept either way)."""
     bar = None
     try:
         with contextlib.ExitStack() as locks:
-            for s in states.values():
-                locks.enter_context(ResultsLock(s.store))
+            for store in stores:
+                locks.enter_context(ResultsLock(store))
+            before()
             t0 = time.perf_counter()
-            todo = sensor_sweep.missing_trials(cfg, states)
+            todo = missing()
             from tqdm import tqdm
 
-            bar = tqdm(total=todo, desc="sensor sweep", unit="trial", file=sys.stderr)
-            sensor_sweep.run_sensor_sweep(cfg, states, on_progress=lambda name, k, rec: bar.update(1))
+            bar = tqdm(total=todo, desc=desc, unit="trial", file=sys.stderr)
+            run(lambda: bar.update(1))
             bar.close()
     except (WorkerDiedError, InfrastructureError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -185,18 +183,12 @@ def _sensor_main(cfg: SensorSweepConfig, states: dict[str, sensor_sweep.TaskStat
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print(f"\ninterrupted: finished trials are kept in {cfg.out}; the same command continues", file=sys.stderr)
+        print(f"\ninterrupted: finished trials are kept in {out}; the same command continues", file=sys.stderr)
         return EXIT_INTERRUPTED
     finally:
         if bar is not None:
             bar.close()
-    for name, s in states.items():
-        rows = sensor_sweep.task_rows(cfg, name, s.records)
-        cells = ", ".join(f"K={r.scale:g} {r.successes}/{r.n}" for r in rows)
-        print(f"{name}: {cells}; success < 50% from {sensor_sweep.half_success_scale(rows) if rows else 'no level'}")
-    where = f"{cfg.workers or 'all'} workers" + (", on Ray" if cfg.backend == "ray" else "")
-    print(f"{todo} trials in {time.perf_counter() - t0:.0f} s ({where}); wrote {cfg.out}/summary.md")
-    return 0
+    return todo, time.perf_counter() - t0
 
 
 if __name__ == "__main__":
