@@ -3,13 +3,16 @@
     python -m simassembly.pairs export --task cup --split test --out DIR [--shapes N] [--force]
     python -m simassembly.pairs inspect DIR [--picture PATH | --no-picture]
     python -m simassembly.pairs import-2by2 ROOT --out DIR [--size METRES] [--force]
+    python -m simassembly.pairs roundtrip --task cup [--split test] [--shapes N]
 
 ``export`` writes one pair folder per shape seed of the split (``DIR/<task>_<seed>/``: both meshes and a minimal
 ``pair.toml``: names, masses, friction, colours; nothing the generator annotated) and ``DIR/pairs.toml`` with the
 task's run settings (initial-pose ranges, generic tolerances, physics, insertion; every exported pair is in its test
 split), so ``python -m simassembly.run --pairs DIR`` runs them. ``inspect`` reads a pair folder (or every pair of a
 folder of pairs), prints what was given and what was derived, and draws it (``<pair folder>/inspect.png`` unless
-``--picture``). ``import-2by2`` reads the dataset's layout (``meshpairs/twobytwo.py``). See docs/design.md,
+``--picture``). ``import-2by2`` reads the dataset's layout (``meshpairs/twobytwo.py``). ``roundtrip`` exports a
+split's pairs into a temporary folder, derives each back and compares the derived symmetry of A and B and the
+insertion axis with what the generator declared (one line per shape; exit 1 when any differs). See docs/design.md,
 "Mesh pairs". Bad input exits 2 with nothing written.
 """
 
@@ -50,16 +53,14 @@ def task_settings(task, names: list[str]) -> str:
     lines += [f"{k} = {_toml_value(v)}" for k, v in pose.items()]
     lines += ["", "[success]", f"max_translation_mm = {su.max_translation * 1000:.6g}", f"max_rotation_deg = {deg(su.max_rotation):.6g}",
               f"settle_s = {su.settle_time:.6g}", "", "[physics]", f"noslip_iterations = {ph.noslip_iterations}", "", "[insertion]",
-              f"search_radius_mm = {ins.search_radius * 1000:.6g}", f"search_pitch_mm = {ins.search_pitch * 1000:.6g}", "",
+              f"search_radius_mm = {ins.search_radius * 1000:.6g}", f"search_pitch_mm = {ins.search_pitch * 1000:.6g}",
+              f"search_pattern = {_toml_value(ins.search_pattern)}", "",
               "[split]", f"test = {_toml_value(names)}"]
     return "\n".join(lines) + "\n"
 
 
-def export(task_name: str, split: str, out: Path, shapes: int | None, force: bool) -> list[Path]:
-    from .meshpairs.export import export_pair
-    from .tasks import get_task
-
-    task = get_task(task_name)
+def split_seeds(task, split: str, shapes: int | None) -> list[int]:
+    """The shape seeds of ``task``'s ``split`` (test or train), the first ``shapes`` of them when given."""
     if split not in ("test", "train"):
         raise ConfigError(f"--split {split!r}; valid choices: test, train")
     seeds = list(task.test_seeds if split == "test" else task.train_seeds)
@@ -67,12 +68,73 @@ def export(task_name: str, split: str, out: Path, shapes: int | None, force: boo
         if shapes < 1:
             raise ConfigError(f"--shapes {shapes}: must be >= 1")
         seeds = seeds[:shapes]
+    return seeds
+
+
+def export(task_name: str, split: str, out: Path, shapes: int | None, force: bool) -> list[Path]:
+    from .meshpairs.export import export_pair
+    from .tasks import get_task
+
+    task = get_task(task_name)
+    seeds = split_seeds(task, split, shapes)
     out = check_output_dir(out, "--out", force=force)
     check_output_file(out / "pairs.toml", "--out")
     pairs = [(f"{task.name}_{s}", task.make_pair(s)) for s in seeds]  # every pair made before anything is written
     written = [export_pair(pair, out / name, comment=f"task {task.name}, shape seed {pair.shape_seed}") for name, pair in pairs]
     (out / "pairs.toml").write_text(task_settings(task, [name for name, _ in pairs]))
     return written
+
+
+ROUNDTRIP_MAX_AXIS_DEG = 5.0  # a derived insertion axis this close to the generator's counts as the same
+
+
+def roundtrip(task_name: str, split: str, shapes: int | None) -> int:
+    """Export ``split``'s shapes of ``task_name`` (into a temporary folder), derive each back, and print, per shape, whether
+    the derived symmetry of A and of B equals the generator's and the angle [deg] between the derived and the declared
+    insertion axis; 0 when every shape agrees, 1 otherwise."""
+    import tempfile
+
+    import numpy as np
+
+    from .geometry import Symmetry
+    from .meshpairs.export import export_pair
+    from .meshpairs.pair import load_pair
+    from .meshpairs.symmetry import same_symmetry
+    from .tasks import get_task
+
+    task = get_task(task_name)
+    seeds = split_seeds(task, split, shapes)
+
+    def in_file_frame(sym: Symmetry, R_canon_file: np.ndarray) -> Symmetry:
+        # the derived group lives in the canonical frame; the generator's in the files' (the exported meshes' own)
+        axis = None if sym.continuous_axis is None else R_canon_file.T @ np.asarray(sym.continuous_axis, float)
+        return Symmetry(axis, tuple(R_canon_file.T @ S @ R_canon_file for S in sym.discrete))
+
+    counts = {"symmetry A": 0, "symmetry B": 0, "insertion axis": 0}
+    worst = 0.0
+    with tempfile.TemporaryDirectory(prefix="roundtrip-") as tmp:
+        for s in seeds:
+            gen = task.make_pair(s)
+            folder = export_pair(gen, Path(tmp) / f"{task.name}_{s}", comment=f"task {task.name}, shape seed {s}")
+            lp = load_pair(folder, task=task.name, shape_seed=s)
+            R = np.asarray(lp.report.T_canon_file, float)[:3, :3]
+            ok_a = same_symmetry(in_file_frame(lp.pair.symmetry_a, R), gen.symmetry_a)
+            ok_b = same_symmetry(in_file_frame(lp.pair.symmetry_b, R), gen.symmetry_b)
+            cos = float(np.clip(np.dot(lp.report.insertion_file, np.asarray(gen.insertion_axis, float)), -1.0, 1.0))
+            angle = math.degrees(math.acos(cos))
+            worst = max(worst, angle)
+            ok_axis = angle <= ROUNDTRIP_MAX_AXIS_DEG
+            counts["symmetry A"] += ok_a
+            counts["symmetry B"] += ok_b
+            counts["insertion axis"] += ok_axis
+            mark = lambda ok: "ok" if ok else "DIFFERS"  # noqa: E731
+            print(f"{task.name} {s}: symmetry A {mark(ok_a)} ({lp.report.derived['symmetry A']}), symmetry B {mark(ok_b)} "
+                  f"({lp.report.derived['symmetry B']}), insertion axis {angle:.2f} deg {mark(ok_axis)}; "
+                  f"{lp.report.seconds:.1f} s{' (cached)' if lp.report.cached else ''}", flush=True)
+    n = len(seeds)
+    print(f"{task.name} {split}: " + ", ".join(f"{k} {v}/{n}" for k, v in counts.items())
+          + f" (largest axis error {worst:.2f} deg, allowed {ROUNDTRIP_MAX_AXIS_DEG:g})")
+    return 0 if all(v == n for v in counts.values()) else 1
 
 
 def inspect(folder: Path, picture: Path | None, draw_picture: bool) -> int:
@@ -114,6 +176,11 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--size", type=float, default=0.2, help="each pair's size across [m]: 2BY2 keeps none (its pairs are 3.0 "
                    "units across) [0.2]")
     t.add_argument("--force", action="store_true", help="write into a non-empty folder")
+    r = sub.add_parser("roundtrip", help="export a split, derive it back, compare symmetry and insertion axis with the "
+                       "generator's")
+    r.add_argument("--task", required=True)
+    r.add_argument("--split", default="test", help="test or train [test]")
+    r.add_argument("--shapes", type=int, default=None, help="only the first N shape seeds of the split")
     a = p.parse_args(argv)
     try:
         if a.command == "export":
@@ -123,6 +190,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if a.command == "inspect":
             return inspect(a.folder, a.picture, a.draw)
+        if a.command == "roundtrip":
+            return roundtrip(a.task, a.split, a.shapes)
         from .meshpairs.twobytwo import import_twobytwo
 
         out = check_output_dir(a.out, "--out", force=a.force)

@@ -72,3 +72,59 @@ def write_pair(folder: Path, a: trimesh.Trimesh, b: trimesh.Trimesh, toml: str =
     if toml:
         (folder / "pair.toml").write_text(toml)
     return folder
+
+
+def _prism(r: float, z0: float, z1: float, sides: int) -> trimesh.Trimesh:
+    """A regular ``sides``-gon prism of circumradius ``r`` between heights z0 and z1, a corner on +x."""
+    return _cyl(r, z0, z1, sections=sides)
+
+
+def square_peg_and_block() -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
+    """A square peg (20 mm a side, 50 mm tall) standing 20 mm deep in a square hole of a block (1 mm clearance a side);
+    both turned 20 degrees about z and moved off the origin (a user's frame); it comes out along +z."""
+    block = _diff(_box([-0.04, -0.04, 0.0], [0.04, 0.04, 0.030]), [_box([-0.011, -0.011, 0.010], [0.011, 0.011, 0.04])])
+    peg = _box([-0.010, -0.010, 0.010], [0.010, 0.010, 0.060])
+    T = np.eye(4)
+    T[:3, :3] = trimesh.transformations.rotation_matrix(np.radians(20.0), [0, 0, 1])[:3, :3]
+    T[:3, 3] = [0.3, -0.1, 0.05]
+    return moved(peg, T), moved(block, T)
+
+
+def hex_nut_and_bolt() -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
+    """A hex nut (across flats 29 mm, 16 mm tall, bore 19 mm) down a bolt's thread (16 mm) onto its shoulder (22 mm,
+    narrower than the nut's flats: the fingers pass beside it), the thread 5 mm proud of the nut (the gripper's palm
+    clears it); it comes off along +z. Not in the trial tests: a grasp across the corners lets the nut turn in the hand
+    (docs/design.md, "Mesh pairs", limits)."""
+    bolt = _union([_box([-0.035, -0.035, 0.0], [0.035, 0.035, 0.010]), _cyl(0.011, 0.0095, 0.040, 32),
+                   _cyl(0.008, 0.0395, 0.061, 32)])
+    nut = _diff(_prism(0.017, 0.040, 0.056, 6), [_cyl(0.0095, 0.030, 0.070, 32)])
+    return nut, bolt
+
+
+def l_block_and_pocket() -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
+    """An L-shaped block (arms 40 and 15 mm long, 20 mm wide, 35 mm tall: no symmetry) 12 mm deep in a matching pocket
+    off the centre of a plate (1 mm clearance); it comes out along +z. Not in the trial tests: with its 4 grasps some
+    start yaws have no IK path to the place (docs/design.md, "Mesh pairs", limits)."""
+    def ell(lo: float, hi: float, grow: float) -> trimesh.Trimesh:
+        return _union([_box([0.010 - grow, -0.005 - grow, lo], [0.050 + grow, 0.015 + grow, hi]),
+                       _box([0.010 - grow, 0.014, lo], [0.030 + grow, 0.030 + grow, hi])])
+    plate = _diff(_box([-0.045, -0.040, 0.0], [0.070, 0.050, 0.022]), [ell(0.010, 0.03, 0.001)])
+    block = ell(0.010, 0.045, 0.0)
+    return block, plate
+
+
+def small_cap_and_pin() -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
+    """A small cap (20 mm across, 14 mm tall, a blind bore of 7.6 mm) on a pin (6 mm) atop a thin stem that stands on a
+    base plate (the fingers reach down beside the stem); it comes off along +z."""
+    pin = _union([_box([-0.025, -0.025, 0.0], [0.025, 0.025, 0.008]), _cyl(0.005, 0.0075, 0.050, 32),
+                  _cyl(0.003, 0.0495, 0.058, 32)])
+    cap = _diff(_cyl(0.010, 0.050, 0.064, 48), [_cyl(0.0038, 0.040, 0.060, 32)])
+    return cap, pin
+
+
+def tall_pin_and_block() -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
+    """A tall thin pin (10 mm across, 110 mm tall) 30 mm deep in a block (1 mm clearance); standing, it would topple, so
+    it starts lying down; it comes out along +z."""
+    block = _diff(_box([-0.03, -0.03, 0.0], [0.03, 0.03, 0.040]), [_cyl(0.006, 0.010, 0.05, 32)])
+    pin = _cyl(0.005, 0.010, 0.120, 32)
+    return pin, block

@@ -186,6 +186,7 @@ def test_grasps_on_a_block_fit_the_stroke_and_clear_what_they_must():
         assert transform_points(g.T_a_tcp, gripper.envelope_corners(g.width))[:, 2].min() >= 0.0
 
 
+@pytest.mark.slow  # derives whole pairs: seconds each
 def test_a_ball_has_no_grasp_it_could_turn_in_and_a_wide_box_none_within_the_stroke():
     ball = trimesh.creation.icosphere(4, 0.02)
     assert antipodal_grasps(ball, np.zeros(3), 0.8, sample=sample_surface(ball, 8000)) == []

@@ -3,6 +3,7 @@ folders of pairs as tasks (--pairs, task files), the success check from poses an
 
 import json
 import math
+import tomllib
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from simassembly.errors import ConfigError
 from simassembly.eval.checks import check_assembly, rests_on_b
 from simassembly.geometry import axis_angle_to_matrix, make_pose, matrix_to_quat_wxyz, rot_z
 from simassembly.meshpairs.pair import cache_dir, discover_pairs, load_pair
+from simassembly.tasks import get_task
 from simassembly.tasks.loader import load_task_file, pairs_task
 
 
@@ -41,6 +43,7 @@ def test_a_pair_folder_loads_in_every_format(tmp_path, names):
     assert abs(pair.a.mesh.volume - tile.volume) < 1e-9 and pair.grasps and pair.rest_poses
 
 
+@pytest.mark.slow  # derives whole pairs: seconds each
 def test_unit_mass_friction_and_names_come_from_pair_toml(tmp_path):
     tile, base = tile_and_recess()
     toml = 'unit = "mm"\n[a]\nname = "tile"\nmass = 0.123\nfriction = 0.6\n[b]\ndensity = 900\n'
@@ -51,19 +54,24 @@ def test_unit_mass_friction_and_names_come_from_pair_toml(tmp_path):
     assert lp.report.given["unit"] == "mm" and "mm" in lp.report.derived["unit"]
 
 
+@pytest.mark.slow  # derives whole pairs: seconds each
 def test_the_derivation_is_cached_and_a_corrupt_entry_is_derived_again(tmp_path):
-    lid, jar = jar_and_lid()
-    folder = write_pair(tmp_path / "jar", lid, jar)
-    first = load_pair(folder, use_cache=True)
-    entries = list(cache_dir().glob("*.npz"))
-    assert entries
     from simassembly.meshpairs import pair as pair_module
 
+    tile, base = tile_and_recess()
+    folder = write_pair(tmp_path / "tile", tile, base)
+    # an earlier test may hold this very pair in memory (loaded without the cache): start as a new process
+    pair_module._LOADED.clear()
+    first = load_pair(folder, use_cache=True)
+    entries = list(cache_dir().glob(f"{pair_module.pair_key(folder)}.npz"))
+    assert entries
     pair_module._LOADED.clear()  # as a new process would see it
     again = load_pair(folder)
     assert again.report.cached and len(again.pair.grasps) == len(first.pair.grasps)
     assert np.allclose(again.pair.grasps[0].T_a_tcp, first.pair.grasps[0].T_a_tcp)
-    assert again.pair.symmetry_a.continuous_axis is not None
+    assert len(again.pair.symmetry_a.discrete) == len(first.pair.symmetry_a.discrete) == 2
+    assert np.allclose(again.pair.b.collision[0].vertices, first.pair.b.collision[0].vertices)
+    assert again.pair.features == first.pair.features
     for e in entries:
         e.write_bytes(b"not a zip file")
     pair_module._LOADED.clear()
@@ -89,6 +97,21 @@ def _bad_folders(tmp_path):
     out["one part"] = (d, "no mesh of part B")
     sunk = moved(tile, make_pose(translation=[0.0, 0.0, -0.012]))  # 12 mm into the recess floor
     out["interpenetrating"] = (write_pair(tmp_path / "sunk", sunk, base), "interpenetrate by up to 12")
+    d = write_pair(tmp_path / "nan", tile, base)
+    lines = (d / "partA.obj").read_text().splitlines()
+    first = next(i for i, line in enumerate(lines) if line.startswith("v "))
+    lines[first] = "v nan 0.01 0.02"
+    (d / "partA.obj").write_text("\n".join(lines) + "\n")
+    out["NaN vertex"] = (d, "non-finite vertex")
+    sheet = trimesh.Trimesh([[0, 0, 0.03], [0.02, 0, 0.03], [0, 0.02, 0.03], [0.02, 0.02, 0.03]],
+                            [[0, 1, 2], [2, 1, 3], [2, 1, 0], [3, 1, 2]], process=False)  # a square, both sides
+    out["flat"] = (write_pair(tmp_path / "flat", sheet, base), "the mesh is flat")
+    d = write_pair(tmp_path / "garbage", tile, base)
+    (d / "partA.obj").write_bytes(b"\x00\xff\xfe not a mesh \x89PNG\r\n" * 20)
+    out["unreadable"] = (d, "is it a valid OBJ file?")
+    d = write_pair(tmp_path / "two_a", tile, base)
+    tile.export(str(d / "a.stl"))
+    out["two A candidates"] = (d, "several meshes of part A: a.stl, partA.obj")
     return out
 
 
@@ -111,6 +134,7 @@ def test_run_refuses_a_bad_pairs_folder_before_any_trial(tmp_path, capsys):
 
 
 # ----------------------------------------------------------------------------- folders of pairs as tasks
+@pytest.mark.slow  # derives whole pairs: seconds each
 def test_pair_folders_are_shape_seeds_in_sorted_order_and_pairs_toml_sets_the_split(tmp_path):
     lid, jar = jar_and_lid()
     tile, base = tile_and_recess()
@@ -207,6 +231,10 @@ def test_export_writes_meshes_and_a_minimal_pair_toml_only(tmp_path, capsys):
     for key in ("grasp", "rest", "symmetry", "insertion", "feature", "stand"):
         assert key not in text, key
     assert "mass" in text and "[split]" in (out / "pairs.toml").read_text()
+    settings = tomllib.loads((out / "pairs.toml").read_text())  # the task's run settings go with the pairs, all of them
+    ins = get_task("cup").insertion
+    assert settings["insertion"] == {"search_radius_mm": pytest.approx(ins.search_radius * 1000),
+                                     "search_pitch_mm": pytest.approx(ins.search_pitch * 1000), "search_pattern": ins.search_pattern}
     assert pairs_cli.main(["export", "--task", "cup", "--shapes", "1", "--out", str(out)]) == 2  # not empty: --force
     assert "--force" in capsys.readouterr().err
 
@@ -235,6 +263,7 @@ def _fake_twobytwo(root, bad_cloud=False):
     (root / "stats" / "Test_All_List.txt").write_text("1 Lid\n")
 
 
+@pytest.mark.slow  # derives whole pairs: seconds each
 def test_import_2by2_undoes_the_normalisation_and_keeps_the_split(tmp_path, capsys):
     root, out = tmp_path / "2by2", tmp_path / "imported"
     _fake_twobytwo(root)
@@ -260,6 +289,7 @@ def test_import_2by2_refuses_a_bad_cloud_or_half_a_pair_and_writes_nothing(tmp_p
     assert "partB_new.obj is missing" in capsys.readouterr().err and not out.exists()
 
 
+@pytest.mark.slow  # derives whole pairs: seconds each
 def test_the_report_says_what_was_given_and_what_derived(tmp_path, capsys):
     tile, base = tile_and_recess()
     folder = write_pair(tmp_path / "t", tile, base, toml="[a]\nmass = 0.05\n")
@@ -272,6 +302,7 @@ def test_the_report_says_what_was_given_and_what_derived(tmp_path, capsys):
     assert set(data) >= {"mount", "insertion", "rest poses", "grasps", "collision A", "symmetry B"}
 
 
+@pytest.mark.slow  # derives whole pairs: seconds each
 def test_a_part_too_wide_to_grasp_is_refused_with_the_reason(tmp_path):
     crate = _box([-0.045, -0.0475, 0.02], [0.045, 0.0475, 0.12])  # 90 x 95 x 100 mm: wider than the stroke every way
     pedestal = _box([-0.015, -0.015, 0.0], [0.015, 0.015, 0.02])
@@ -279,6 +310,7 @@ def test_a_part_too_wide_to_grasp_is_refused_with_the_reason(tmp_path):
         load_pair(write_pair(tmp_path / "crate", crate, pedestal))
 
 
+@pytest.mark.slow  # derives whole pairs: seconds each
 def test_the_dataset_builder_takes_a_mesh_task_as_any_task(tmp_path, monkeypatch):
     from simassembly.dataset import main as dataset_main
 

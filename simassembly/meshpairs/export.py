@@ -3,7 +3,8 @@
 :func:`export_pair` writes what a mesh pair's user would have: both parts' meshes in the assembled pose (OBJ,
 metres) and their names, masses, friction and colours. Nothing the generator annotated goes with them (no
 grasps, rest poses, features, symmetry or insertion axis): reading the folder back derives them, which is
-what the round trip of ``tests/test_meshpairs_roundtrip.py`` measures.
+what ``python -m simassembly.pairs roundtrip`` compares with the generator's (and ``tests/test_meshpairs_trials.py``
+on one shape per task).
 """
 
 from __future__ import annotations

@@ -66,7 +66,10 @@ def read_mesh(path: Path) -> trimesh.Trimesh:
     if isinstance(loaded, trimesh.Scene):  # force="mesh" on an empty scene
         loaded = loaded.to_geometry() if loaded.geometry else trimesh.Trimesh()
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise ConfigError(f"{path}: the mesh is empty (no triangles)")
+        size = path.stat().st_size
+        what = "the file is empty" if size == 0 else (f"no triangles could be read from its {size} bytes (is it a valid "
+                                                      f"{path.suffix.lstrip('.').upper()} file?)")
+        raise ConfigError(f"{path}: the mesh is empty: {what}")
     if not np.all(np.isfinite(loaded.vertices)):
         raise ConfigError(f"{path}: the mesh has non-finite vertex coordinates")
     return trimesh.Trimesh(np.asarray(loaded.vertices, float), np.asarray(loaded.faces, np.int64), process=False)

@@ -53,7 +53,7 @@ from .surface import sample_surface
 from .symmetry import DetectedSymmetry, detect_symmetry, given_symmetry, symmetry_about
 from .units import check_pair_extent, unit_scale
 
-DERIVATION_VERSION = 2  # bump when a derivation changes: cached pairs of an older version are derived again
+DERIVATION_VERSION = 3  # bump when a derivation changes: cached pairs of an older version are derived again
 MAX_OVERLAP = 1e-7  # [m^3] assembled parts may overlap this much (as check_pair allows), no more
 FIT_TOLERANCE = 0.0003  # [m] collision pieces may reach this far into the partner's surface
 SWEEP = (0.0, 0.01, 0.02, 0.04, 0.07)  # [m] A drawn back along its withdrawal while the gripper must clear B

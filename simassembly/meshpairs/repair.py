@@ -19,6 +19,7 @@ from ..errors import ConfigError
 
 MERGE_DIGITS = 9  # vertices closer than ~1e-9 m (after scaling to metres) are one vertex
 MAX_HOLE_EDGES = 32  # a hole bounded by more boundary edges than this is not "small": refuse
+MIN_THICKNESS = 1e-6  # [m] a mesh whose vertices all lie this close to one plane is a sheet, not a solid
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,12 @@ def repair_mesh(mesh: trimesh.Trimesh, what: str) -> Repaired:
         raise ConfigError(f"{what}: the mesh is empty (no triangles)")
     notes: list[str] = []
     m = trimesh.Trimesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64), process=False)
+    used = np.asarray(m.vertices, float)[np.unique(np.asarray(m.faces))]
+    centred = used - used.mean(axis=0)
+    thickness = float(np.ptp(centred @ np.linalg.svd(centred, full_matrices=False)[2][-1])) if len(used) >= 3 else 0.0
+    if thickness < MIN_THICKNESS:  # (before the repairs, whose messages would name a symptom: holes, no volume)
+        raise ConfigError(f"{what}: the mesh is flat: its vertices lie within {thickness * 1000:.2g} mm of one plane, so it "
+                          "encloses no volume (a sheet or a single face, not a solid); export the part as a closed solid")
     n_vertices = len(m.vertices)
     m.merge_vertices(digits_vertex=MERGE_DIGITS)
     if len(m.vertices) < n_vertices:

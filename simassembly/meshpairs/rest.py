@@ -34,7 +34,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from ..errors import ConfigError
 from ..families.base import Part, RestPose
-from ..geometry import Symmetry, make_pose, transform_points
+from ..geometry import Symmetry, axis_angle_to_matrix, make_pose, transform_points
 from . import gripper
 from .grasps import GraspCandidate, Plane, antipodal_grasps
 from .surface import SurfaceSample, sample_surface
@@ -48,6 +48,7 @@ TABLE_MARGIN = 0.003  # [m] the gripper's space stays this far above the table
 STAND_FLOOR = 0.008  # [m] least stand material under A
 STAND_CLEARANCE = 0.0015  # [m] A's underside to the pocket, and its sides to the pocket walls
 MAX_POCKET_DEPTH = 0.025  # [m] pocket walls at most this far above A's lowest point
+MAX_COM_OVER_POCKET = 2.5  # A's centre of mass at most this many pocket depths above its lowest point on a stand
 MAX_LIFT = 0.10  # [m] highest A is lifted on a stand
 RIM_WIDTH = 0.012  # [m] stand material around A's footprint
 CARVE_MARGIN = 0.004  # [m] stand surface below the gripper's space
@@ -57,6 +58,7 @@ COLUMN_STEP = 0.001  # [m] stand column heights are floored to this (fewer, larg
 SYMMETRY_SAMPLES = 16  # PlannerConfig.symmetry_samples
 MAX_REST_POSES = 3
 REORIENT_SLACK_DEG = 20.0  # rest poses that need this much more turning than the best one are left out
+_LIFT_SPARE = 0.0005  # [m] a stand lifts A this much more than the gripper needs (no tie at the margin)
 _CARVE_STEP = 0.003  # [m] lattice spacing of the gripper's space when it is cut out of a stand (CARVE_MARGIN covers it)
 
 
@@ -135,14 +137,25 @@ def reorientation(T_support_a: np.ndarray, symmetry: Symmetry) -> float:
     return best
 
 
-def grasp_variants(grasps: Sequence[GraspCandidate], symmetry: Symmetry) -> list[tuple[int, np.ndarray]]:
-    """(index into ``grasps``, T_a_tcp) for each grasp times A's symmetry elements times the jaw's half turn (as the
-    planner expands them)."""
+def grasp_variants(grasps: Sequence[GraspCandidate], symmetry: Symmetry, T_support_a: np.ndarray | None = None
+                   ) -> list[tuple[int, np.ndarray]]:
+    """(index into ``grasps``, T_a_tcp) for each grasp times A's symmetry elements times the jaw's half turn, and, with a
+    continuous axis and A placed by ``T_support_a``, each grasp turned about the axis to approach most steeply down:
+    the candidates the planner makes (``control/planner.py``: ``grasp_candidates``, ``_most_downward``)."""
     flip = make_pose(np.diag([-1.0, -1.0, 1.0]))
     out = []
     for i, g in enumerate(grasps):
         for S in symmetry.elements(SYMMETRY_SAMPLES):
             base = make_pose(S) @ g.T_a_tcp
+            out += [(i, base), (i, base @ flip)]
+        if symmetry.continuous_axis is not None and T_support_a is not None:
+            a = np.asarray(symmetry.continuous_axis, float)
+            z = g.T_a_tcp[:3, 2]
+            z_perp = z - (a @ z) * a
+            R = T_support_a[:3, :3]
+            down = np.array([0.0, 0.0, -1.0])
+            turn = math.atan2(float((R @ np.cross(a, z_perp)) @ down), float((R @ z_perp) @ down))
+            base = make_pose(axis_angle_to_matrix(a, turn)) @ g.T_a_tcp
             out += [(i, base), (i, base @ flip)]
     return out
 
@@ -155,7 +168,7 @@ def reachable(grasps: Sequence[GraspCandidate], T_support_a: np.ndarray, symmetr
     down = np.array([0.0, 0.0, -1.0])
     corners = gripper.envelope_corners
     ok: set[int] = set()
-    for i, T_a_tcp in grasp_variants(grasps, symmetry):
+    for i, T_a_tcp in grasp_variants(grasps, symmetry, T_support_a):
         if i in ok:
             continue
         T = T_support_a @ T_a_tcp
@@ -185,20 +198,20 @@ class Stand:
 def _lift_needed(T0: np.ndarray, T_a_tcp: np.ndarray, width: float) -> float:
     """How far A placed by ``T0`` (on z = 0) must rise for the gripper at this grasp to clear the table and a stand floor."""
     low = float(transform_points(T0 @ T_a_tcp, gripper.envelope_corners(width))[:, 2].min())
-    return max(STAND_FLOOR, TABLE_MARGIN - low)
+    return max(STAND_FLOOR, TABLE_MARGIN + _LIFT_SPARE - low)
 
 
 def build_stand(mesh: trimesh.Trimesh, com: np.ndarray, grasps: Sequence[GraspCandidate], symmetry: Symmetry,
-                T0: np.ndarray, seed: int = 0, max_tries: int = 12) -> Stand | None:
-    """A stand for A placed by ``T0`` (on z = 0), made for one of ``grasps`` (within 30 degrees of down): A lifted by
+                T0: np.ndarray, seed: int = 0, max_tries: int = 12, down_cos: float = STAND_DOWN_COS) -> Stand | None:
+    """A stand for A placed by ``T0`` (on z = 0), made for one of ``grasps`` (within acos(``down_cos``) of down): A lifted by
     the least height at which that grasp clears the table (at most :data:`MAX_LIFT`) and a cradle under it, the gripper's
     space around the grasp's symmetric variants cut away (see the module docstring). Grasps are tried by least lift,
     then quality, until the cradle that is left holds A (at most ``max_tries``); None when none does."""
     down = np.array([0.0, 0.0, -1.0])
-    variants = grasp_variants(grasps, symmetry)
+    variants = grasp_variants(grasps, symmetry, T0)  # (a lift changes no approach: the same variants hold after it)
     lifts: dict[int, float] = {}
     for i, T_a_tcp in variants:
-        if float((T0 @ T_a_tcp)[:3, 2] @ down) < STAND_DOWN_COS:
+        if float((T0 @ T_a_tcp)[:3, 2] @ down) < down_cos:
             continue
         lift = _lift_needed(T0, T_a_tcp, grasps[i].width)
         if lift <= MAX_LIFT:
@@ -208,7 +221,9 @@ def build_stand(mesh: trimesh.Trimesh, com: np.ndarray, grasps: Sequence[GraspCa
         T = make_pose(translation=[0.0, 0.0, lifts[chosen]]) @ T0
         # the gripper's space of the grasp's symmetric variants within CARVE_VARIANTS_DEG of straight down: the planner
         # prefers a vertical pick; a cradle carved for every variant it could take (60 degrees) would not hold A
-        carve = [(Tv, grasps[i].width) for i, Tv in variants if i == chosen and float((T @ Tv)[:3, 2] @ down) >= CARVE_COS]
+        mine = [(Tv, float((T @ Tv)[:3, 2] @ down)) for i, Tv in variants if i == chosen]
+        steepest = max(c for _, c in mine)  # a grasp tilted along A's axis has no variant within 30 degrees: its best
+        carve = [(Tv, grasps[chosen].width) for Tv, c in mine if c >= min(CARVE_COS, steepest - 0.02)]
         part = _cradle(mesh, com, T, carve, seed)
         if part is None:
             continue
@@ -250,7 +265,7 @@ def choose_start(mesh: trimesh.Trimesh, com: np.ndarray, symmetry: Symmetry, fri
     the place (B assembled and swept, the table or wall beside it), as :func:`~.grasps.antipodal_grasps` takes them.
     ``force_stand``: start on a stand even when a table pose would do. ConfigError when A cannot be started at all."""
     # the grasps A can be placed with (any approach): none means no start can help
-    placeable = antipodal_grasps(mesh, com, friction, 4, obstacles, planes, seed=seed, sample=sample)
+    placeable = antipodal_grasps(mesh, com, friction, grasps_per_pose, obstacles, planes, seed=seed, sample=sample)
     if not placeable:
         raise ConfigError("A has no grasp a 2F-85 can place it with: every antipodal grasp is wider than the "
                           f"{gripper.MAX_GRASP_WIDTH * 1000:.0f} mm stroke allows, meets A's contacts at a point, or puts the "
@@ -275,6 +290,9 @@ def choose_start(mesh: trimesh.Trimesh, com: np.ndarray, symmetry: Symmetry, fri
             gs = []
             for cos in (STAND_DOWN_COS, MIN_DOWN_COS):  # near-vertical picks when there are any (the planner prefers them)
                 gs = antipodal_grasps(mesh, com, friction, grasps_per_pose, obstacles, table, (down_a, cos), seed=seed, sample=sample)
+                # the planner picks with any symmetric variant of a grasp and places with any other: a placeable grasp
+                # of which some variant points down here serves too
+                gs += [placeable[i] for i in reachable(placeable, pose.T_support_a, symmetry, cos)]
                 if gs:
                     break
             if gs:
@@ -286,22 +304,28 @@ def choose_start(mesh: trimesh.Trimesh, com: np.ndarray, symmetry: Symmetry, fri
             return Start(tuple(rest), tuple(found), tuple(notes))
         notes.append(f"none of {len(poses)} stable poses on the table is steady (>= {MIN_TIP_DEG:g} deg to tip, probability "
                      f">= {MIN_PROBABILITY:g}) with a grasp from above clear of the table: A starts on a stand")
-    orientations = [p.T_support_a for p in poses if p.probability >= MIN_PROBABILITY] + [as_assembled(mesh)]
-    # and A turned so that a grasp it can be placed with points straight down (a ring slid onto a post is gripped
-    # from the side when placed: it waits on its edge)
-    orientations += [grasp_down(mesh, g.T_a_tcp) for g in placeable]
-    for T0 in orientations:
-        down_a = T0[:3, :3].T @ np.array([0.0, 0.0, -1.0])
-        gs = antipodal_grasps(mesh, com, friction, grasps_per_pose, obstacles, planes, (down_a, STAND_DOWN_COS), seed=seed,
-                              sample=sample)
-        if not gs:
-            continue
-        stand = build_stand(mesh, com, gs, symmetry, T0, seed)
-        if stand is None:
-            continue
-        notes.append(f"stand: {len(stand.part.collision or ())} columns, A {stand.T_support_a[2, 3] - T0[2, 3]:.3f} m up, "
-                     f"{len(stand.grasp_indices)} grasps from above")
-        return Start((RestPose(stand.T_support_a, stand.part),), tuple(gs[i] for i in stand.grasp_indices), tuple(notes))
+    # A's stable poses, A as it sits assembled, and A turned so that a grasp it can be placed with points straight
+    # down (a ring slid onto a post is gripped from the side when placed: it waits on its edge); the least turn from
+    # how A sits assembled first, as for table poses, then the most probable
+    candidates = [(p.T_support_a, p.probability) for p in poses if p.probability >= MIN_PROBABILITY]
+    candidates += [(as_assembled(mesh), 0.0)] + [(grasp_down(mesh, g.T_a_tcp), 0.0) for g in placeable]
+    candidates.sort(key=lambda c: (round(math.degrees(reorientation(c[0], symmetry))), -c[1]))
+    # every orientation with a grasp within 30 degrees of down first; then within 60 (the planner's limit)
+    for cos in (STAND_DOWN_COS, MIN_DOWN_COS):
+        for T0, _ in candidates:
+            down_a = T0[:3, :3].T @ np.array([0.0, 0.0, -1.0])
+            gs = antipodal_grasps(mesh, com, friction, grasps_per_pose, obstacles, planes, (down_a, cos), seed=seed, sample=sample)
+            # a placeable grasp of which some symmetric variant points down here serves too (see the table poses)
+            gs += [g for g in placeable if any(float((T0 @ Tv)[:3, 2] @ [0.0, 0.0, -1.0]) >= cos
+                                               for _, Tv in grasp_variants([g], symmetry, T0))]
+            if not gs:
+                continue
+            stand = build_stand(mesh, com, gs, symmetry, T0, seed, down_cos=cos)
+            if stand is None:
+                continue
+            notes.append(f"stand: {len(stand.part.collision or ())} columns, A {stand.T_support_a[2, 3] - T0[2, 3]:.3f} m up, "
+                         f"{len(stand.grasp_indices)} grasps from above (within {math.degrees(math.acos(cos)):.0f} deg of down)")
+            return Start((RestPose(stand.T_support_a, stand.part),), tuple(gs[i] for i in stand.grasp_indices), tuple(notes))
     raise ConfigError("A has no grasp a 2F-85 can use from above in any stable pose or on a stand (grasps must fit the "
                       f"{gripper.MAX_GRASP_WIDTH * 1000:.0f} mm stroke with the fingers clear of A, of B assembled and of "
                       "the table); the part may be too large or too round to hold")
@@ -323,7 +347,11 @@ def _cradle(mesh: trimesh.Trimesh, com: np.ndarray, T_support_a: np.ndarray, car
     # corner standing proud of the surface between sample points)
     reach = int(math.ceil(STAND_CLEARANCE / cell)) + 1
     pocket = ndimage.minimum_filter(under, size=2 * reach + 1, mode="constant", cval=np.inf) - STAND_CLEARANCE
-    rim = lo[2] + min(MAX_POCKET_DEPTH, 0.35 * float(hi[2] - lo[2]))
+    depth = min(MAX_POCKET_DEPTH, 0.35 * float(hi[2] - lo[2]))
+    rim = lo[2] + depth
+    c = transform_points(T_support_a, np.asarray(com, float)[None])[0]
+    if c[2] - lo[2] > MAX_COM_OVER_POCKET * depth:  # top-heavy over a shallow pocket: it would lean out of it
+        return None
     footprint = ndimage.binary_dilation(np.isfinite(under), iterations=int(math.ceil(RIM_WIDTH / cell)))
     top = np.where(footprint, np.minimum(pocket, rim), 0.0)
     # the gripper's space, around each carved grasp and on its way in (pre-grasp 80 mm back along its approach)
@@ -343,7 +371,6 @@ def _cradle(mesh: trimesh.Trimesh, com: np.ndarray, T_support_a: np.ndarray, car
     top = np.where(top >= 0.002, top, 0.0)
     # A must rest on what is left: columns that reach A's underside (within the clearance and a cell) under it,
     # their hull round A's centre of mass with some margin
-    c = transform_points(T_support_a, np.asarray(com, float)[None])[0]
     touching = np.isfinite(under) & (top > 0) & (top >= under - STAND_CLEARANCE - 2 * cell)
     ii, jj = np.nonzero(touching)
     if len(ii) < 3:
