@@ -168,6 +168,7 @@ def test_insertion_axis_follows_the_pair_when_it_is_turned_and_a_blocked_axis_is
 
 
 # ----------------------------------------------------------------------------- grasps
+@pytest.mark.slow  # derives whole pairs: seconds each
 def test_grasps_on_a_block_fit_the_stroke_and_clear_what_they_must():
     block = _box([-0.025, -0.015, 0.0], [0.025, 0.015, 0.04])
     gs = antipodal_grasps(block, block.center_mass, 0.8, max_grasps=20)
@@ -207,6 +208,7 @@ def test_stable_poses_merge_symmetric_equivalents_and_measure_tipping():
     assert tipping_angle(slab, np.eye(4), slab.center_mass) > math.radians(80)
 
 
+@pytest.mark.slow  # derives whole pairs: seconds each
 def test_a_part_that_stands_steady_starts_on_the_table():
     a, b = tile_and_recess()
     pts = sample_surface(b, 3000, 1).points
@@ -215,6 +217,7 @@ def test_a_part_that_stands_steady_starts_on_the_table():
     assert start.rest_poses and all(r.stand is None for r in start.rest_poses) and start.grasps
 
 
+@pytest.mark.slow  # derives whole pairs: seconds each
 def test_a_slice_too_thin_to_stand_gets_a_stand_that_holds_it():
     slab = _box([-0.045, -0.006, 0.0], [0.045, 0.006, 0.09])  # 12 mm thick: tips at 4 deg standing
     start = choose_start(slab, slab.center_mass, Symmetry(), 0.8, np.zeros((0, 3)), [Plane(np.array([0, 0, 1.0]), 0.0)])
