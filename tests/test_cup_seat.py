@@ -7,12 +7,11 @@ import dataclasses
 
 import numpy as np
 import pytest
+from offset_policy import BOffsetPolicy
 
 from simassembly.control.insertion import search_points
 from simassembly.errors import ConfigError, UnknownNameError
 from simassembly.eval.trial import run_trial
-from simassembly.geometry import invert_pose, make_pose
-from simassembly.policies.base import Policy, PosePrediction
 from simassembly.policies.oracle import OraclePolicy
 from simassembly.tasks import InsertionSpec, get_task, load_task_file
 from simassembly.tasks.spec import SEARCH_PATTERNS
@@ -61,23 +60,6 @@ def test_cup_task_file_asks_for_the_peck_place_and_bad_patterns_are_refused(tmp_
 
 
 # ----------------------------------------------------------------------------- slow: robot trials
-class CupOffPolicy(Policy):
-    """Reports the lid exactly and the cup shifted by ``offset`` [m] (world frame): the lid is placed that far off."""
-
-    name = "cup-off"
-    uses_ground_truth = True
-
-    def __init__(self, offset):
-        self.offset = offset
-
-    def observe_ground_truth(self, truth):
-        self.truth = truth
-
-    def predict(self, cloud_a, cloud_b):
-        T_world_b = make_pose(translation=self.offset) @ self.truth.T_world_b
-        return PosePrediction(m_a=invert_pose(self.truth.T_world_a), m_b=invert_pose(T_world_b))
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1])
 def test_peck_seats_a_lid_the_straight_place_leaves_on_the_rim(seed):
@@ -85,17 +67,17 @@ def test_peck_seats_a_lid_the_straight_place_leaves_on_the_rim(seed):
     (depending on the direction) a stiffly lowered lid still centres itself from: only the search seats it."""
     task = get_task("cup")
     off = [0.007, 0.0, 0.0]
-    peck = run_trial(task, CupOffPolicy(off), seed=seed)
+    peck = run_trial(task, BOffsetPolicy(off), seed=seed)
     assert peck.success, peck.detail
     assert "in at peck" in peck.detail
-    straight = run_trial(dataclasses.replace(task, insertion=InsertionSpec()), CupOffPolicy(off), seed=seed)
+    straight = run_trial(dataclasses.replace(task, insertion=InsertionSpec()), BOffsetPolicy(off), seed=seed)
     assert not straight.success and straight.failure == "lid_not_seated", straight.detail
 
 
 @pytest.mark.slow
 def test_a_lid_far_beyond_the_search_radius_fails_the_physical_check():
     task = get_task("cup")
-    r = run_trial(task, CupOffPolicy([0.03, 0.0, 0.0]), seed=0)  # 30 mm: outside the 12 mm search
+    r = run_trial(task, BOffsetPolicy([0.03, 0.0, 0.0]), seed=0)  # 30 mm: outside the 12 mm search
     assert not r.success and r.failure == "lid_not_seated", r.detail
     assert "found no opening" in r.detail
     assert r.t_err_mm > 10.0

@@ -5,44 +5,26 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
+from offset_policy import BOffsetPolicy
 
 from simassembly.control.insertion import GuardedInsertion
 from simassembly.control.planner import PlannerConfig, plan_assembly
 from simassembly.control.trajectory import Phase, Segment
 from simassembly.errors import ConfigError
 from simassembly.eval.trial import run_trial, setup_trial
-from simassembly.geometry import invert_pose, make_pose
-from simassembly.policies.base import Policy, PosePrediction
 from simassembly.tasks import InsertionSpec, get_task, load_task_file
 
 pytestmark = pytest.mark.slow
-
-
-class SocketOffPolicy(Policy):
-    """Reports A exactly and B shifted by ``offset`` [m] (world frame)."""
-
-    name = "socket-off"
-    uses_ground_truth = True
-
-    def __init__(self, offset):
-        self.offset = offset
-
-    def observe_ground_truth(self, truth):
-        self.truth = truth
-
-    def predict(self, cloud_a, cloud_b):
-        Tb = make_pose(translation=self.offset) @ self.truth.T_world_b
-        return PosePrediction(m_a=invert_pose(self.truth.T_world_a), m_b=invert_pose(Tb))
 
 
 def test_search_finds_a_hole_the_straight_insertion_misses():
     task = get_task("plug")
     assert task.insertion.search_radius > 0
     off = [0.0, 0.003, -0.003]  # 4.2 mm in the wall plane: far more than the 0.3-0.6 mm hole clearance
-    with_search = run_trial(task, SocketOffPolicy(off), seed=2)
+    with_search = run_trial(task, BOffsetPolicy(off), seed=2)
     assert with_search.success, with_search.detail
     assert "search" in with_search.detail and "push" in with_search.detail
-    straight = run_trial(dataclasses.replace(task, insertion=InsertionSpec()), SocketOffPolicy(off), seed=2)
+    straight = run_trial(dataclasses.replace(task, insertion=InsertionSpec()), BOffsetPolicy(off), seed=2)
     assert not straight.success and straight.failure == "pins_not_inserted", straight.detail
 
 
@@ -66,7 +48,7 @@ def test_the_plan_ends_in_one_guarded_insertion_step_only_with_a_search_radius()
 
 def test_search_gives_up_beyond_its_radius():
     task = get_task("plug")
-    r = run_trial(task, SocketOffPolicy([0.0, 0.0, -0.02]), seed=2)  # 20 mm: outside the 9 mm search
+    r = run_trial(task, BOffsetPolicy([0.0, 0.0, -0.02]), seed=2)  # 20 mm: outside the 9 mm search
     # it either gives up on the face, or its pushes on false entries shove A out of the hand: never a success
     assert not r.success and r.failure in ("pins_not_inserted", "dropped"), r.detail
     if r.failure == "pins_not_inserted":
