@@ -34,13 +34,15 @@ from scipy.spatial import cKDTree
 from ..errors import InfrastructureError, SimAssemblyError
 from ..pointclouds import farthest_point_sample
 from .offscreen import DepthSegmentationRenderer, release_context
+from .registration import RegistrationConfig, refine_camera_pose, workcell_geoms, workcell_surface
 from .scene import CAMERAS, Scene
 from .sensor import IDEAL, SensorModel, sense
 
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """Render size [px], points per object, the depth sensor's model (``sensor.py``), outlier filter."""
+    """Render size [px], points per object, the depth sensor's model (``sensor.py``), outlier filter, and the
+    extrinsic refinement of every camera that is not the ideal sensor's (``registration.py``; ``None``: off)."""
 
     width: int = 320
     height: int = 240
@@ -49,6 +51,7 @@ class CameraConfig:
     outlier_k: int = 8
     outlier_std: float = 2.5
     cameras: tuple[str, ...] = CAMERAS
+    registration: RegistrationConfig | None = RegistrationConfig()
 
 
 def camera_intrinsics(model: mujoco.MjModel, cam_id: int, width: int, height: int) -> tuple[float, float, float]:
@@ -135,6 +138,11 @@ class Scanner:
         # the ideal sensor reads only the objects' pixels, so geoms that cannot cover them need not be drawn;
         # any other sensor reads neighbouring pixels too and gets the whole image (docs/design.md, "Perception")
         targets = np.concatenate([s.a_geoms, s.b_geoms]) if cfg.sensor.is_ideal else None
+        refine = cfg.registration is not None and not cfg.sensor.is_ideal
+        if refine:
+            known = workcell_geoms(s.model, np.concatenate([s.a_geoms, s.b_geoms]))
+            surface = workcell_surface(s.model, s.data, known, cfg.registration.sample_spacing_m)
+        self.refinements: list = []
         pts_a, pts_b = [], []
         for cam in self.cam_ids:
             try:
@@ -149,6 +157,14 @@ class Scanner:
             masks = [is_geom & np.isin(ids, geoms) for geoms in (s.a_geoms, s.b_geoms)]
             # the depth camera's errors and perception's clean-up (sensor.py); the ideal sensor returns its inputs
             depth, masks, pos, mat = sense(cfg.sensor, depth, masks, f, pos, mat, rng)
+            if refine:
+                # the believed extrinsics corrected on what this camera sees of the known cell (registration.py)
+                seen = is_geom & np.isin(ids, known) & (depth > 0)
+                points_cam = backproject(depth, seen, f, cx, cy, np.zeros(3), np.eye(3))
+                # its pixel subset is drawn from its own generator: the scan's draws stay what they were
+                fix = refine_camera_pose(points_cam, pos, mat, surface, cfg.registration, np.random.default_rng(cam))
+                self.refinements.append(fix)
+                pos, mat = fix.cam_pos, fix.cam_mat
             for mask, out in zip(masks, (pts_a, pts_b), strict=True):
                 if mask.any():
                     out.append(backproject(depth, mask, f, cx, cy, pos, mat))
