@@ -54,7 +54,7 @@ def task_settings(task, names: list[str]) -> str:
     lines += ["", "[success]", f"max_translation_mm = {su.max_translation * 1000:.6g}", f"max_rotation_deg = {deg(su.max_rotation):.6g}",
               f"settle_s = {su.settle_time:.6g}", "", "[physics]", f"noslip_iterations = {ph.noslip_iterations}", "", "[insertion]",
               f"search_radius_mm = {ins.search_radius * 1000:.6g}", f"search_pitch_mm = {ins.search_pitch * 1000:.6g}",
-              f"search_pattern = {_toml_value(ins.search_pattern)}", "",
+              f"search_pattern = {_toml_value(ins.search_pattern)}", f"seek_depth_mm = {ins.seek_depth * 1000:.6g}", "",
               "[split]", f"test = {_toml_value(names)}"]
     return "\n".join(lines) + "\n"
 

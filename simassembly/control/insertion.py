@@ -135,6 +135,7 @@ class GuardedInsertion:
     release_swing: float = 0.0  # [m] the TCP follows the pads forward by this while they open
     config: SearchConfig = SearchConfig()
     pattern: str = "spiral"  # one of SEARCH_PATTERNS: "spiral" slides over B's face; "peck" lifts, steps, lowers
+    seek_depth: float = 0.0  # [m] past the estimated seat, A goes on under the guard until it touches (0: stop at the seat)
 
     phases: ClassVar[tuple[Phase, ...]] = (Phase.INSERT, Phase.RELEASE, Phase.RETREAT)
 
@@ -248,7 +249,6 @@ class GuardedInsertion:
             u, v = perpendicular_basis(axis, helper=np.array([0.0, 0.0, 1.0]), fallback=np.array([1.0, 0.0, 0.0]))
             depth_needed = cfg.verify_fraction * (a_seat - d_c)
             line = self.T_world_tcp_seat[:3, 3] - float(axis @ self.T_world_tcp_seat[:3, 3]) * axis  # the planned line, at depth 0
-            touched = lambda cmd_axial: "contact" if cmd_axial - float(axis @ tcp()) > cfg.contact_lag else None  # noqa: E731
             points = search_points(self.radius, self.pitch)
             best_advance, best = 0.0, 0  # the try that went deepest: where A is released if none goes in
             tries = [*range(1, len(points)), None]  # the origin is where A touched first
@@ -304,6 +304,33 @@ class GuardedInsertion:
                                f"{1000 * float(np.hypot(*points[best])):.1f} mm from the planned line, "
                                f"{1000 * best_advance:.1f} mm past the first contact")
 
+        touched = lambda cmd_axial: "contact" if cmd_axial - float(axis @ tcp()) > cfg.contact_lag else None  # noqa: E731
+
+        def seek_beyond(note: str) -> _Outcome:
+            """At the estimated seat untouched: on under the guard up to ``seek_depth`` further, released where A touches."""
+            if self.seek_depth <= 0:
+                return settle_here(note)
+            a_from = float(axis @ tcp())
+            T = self.T_world_tcp_seat.copy()
+            T[:3, 3] = T[:3, 3] + self.seek_depth * axis
+            bad, why, q = drive(T, arm.joint_positions(), cfg.speed, touched)
+            if bad:
+                return _Outcome(bad, "unstable seeking past the seat", q)
+            went = 1000 * (float(axis @ tcp()) - a_from)
+            found = f"touched {went:.1f} mm past the seat" if why == "contact" else f"no contact within {1000 * self.seek_depth:.0f} mm past the seat"
+            return settle_here(f"{note}; {found}")
+
+        if self.radius <= 0:
+            # --- no search: the stiff straight line to the estimated seat, as an unguarded place, then the seek
+            n = max(1, int(math.ceil(seg.duration / dt)))
+            for k in range(1, n + 1):
+                q, qd, _ = segment_setpoint(seg, k * dt)
+                bad = arm.step(q, g, qd)
+                if bad:
+                    return _Outcome(bad, "unstable on the way in", q)
+            with arm.compliant(cfg.stiffness_scale):
+                return seek_beyond("straight to the seat")
+
         with arm.compliant(cfg.stiffness_scale):
             # --- 2. guarded straight move along the planned line
             n = max(1, int(math.ceil(seg.duration / dt)))
@@ -318,7 +345,7 @@ class GuardedInsertion:
                     contact = tcp()
                     break
             if contact is None:
-                return settle_here("straight in, no contact before the seat")
+                return seek_beyond("straight in, no contact before the seat")
             d_c = float(axis @ contact)
             if a_seat - d_c < cfg.seat_tolerance:
                 return settle_here(f"seated on the straight line ({1000 * (a_seat - d_c):.1f} mm short of the estimate)")

@@ -29,7 +29,7 @@ import numpy as np
 from ..errors import PlanningError
 from ..families.base import ObjectPair
 from ..geometry import axis_angle_to_matrix, make_pose, rot_z, rotation_angle
-from ..hardware import GRIPPER_MAX_OPENING
+from ..hardware import GRIPPER_MAX_OPENING, PAD_HALF_LENGTH, PAD_HALF_WIDTH
 from ..sim import robot
 from ..tasks import TaskSpec
 from .ik import IKConfig, IKSolver
@@ -64,6 +64,8 @@ class PlannerConfig:
     outward_place_weight: float = 1.0  # candidate cost per unit of the place approach's cosine to "away from the base"
     min_joint_duration: float = 0.5  # [s] shortest joint-space segment
     min_line_duration: float = 0.4  # [s] shortest Cartesian segment
+    seek_finger_margin: float = 0.012  # [m] the fingers' bodies beyond the pads' faces and tips (a seek keeps them off B)
+    seek_clearance: float = 0.004  # [m] the fingers stay this far from B's estimated surface at the end of a seek
     ik: IKConfig = IKConfig()  # every IK gain, tolerance and limit
     search: SearchConfig = SearchConfig()  # the guarded insertion, for tasks with a search radius
 
@@ -120,6 +122,32 @@ def _most_downward(pair: ObjectPair, T_world_a: np.ndarray) -> list[tuple[np.nda
         out.append((S @ grasp.T_a_tcp, grasp.width))
         out.append((S @ grasp.T_a_tcp @ make_pose(rot_z(math.pi)), grasp.width))
     return out
+
+
+def fingers_free_travel(T_world_tcp: np.ndarray, width: float, direction: np.ndarray, points_world: np.ndarray,
+                        margin: float) -> float:
+    """How far [m] the gripper at ``T_world_tcp`` (pads ``width`` [m] apart) can move along the unit world
+    ``direction`` before its fingers meet any of ``points_world`` (N,3) [m]; inf when none is in the way.
+
+    The fingers are a box in the TCP frame: the pads (``PAD_HALF_WIDTH`` across, ``PAD_HALF_LENGTH`` along the
+    approach) and ``margin`` of finger body round them, back to the wrist. Each point is a ray against the box
+    (slab test): the travel is the smallest entry distance."""
+    if len(points_world) == 0:
+        return math.inf
+    R, p = T_world_tcp[:3, :3], T_world_tcp[:3, 3]
+    lo = np.array([-PAD_HALF_WIDTH - margin, -0.5 * width - margin, -0.15])
+    hi = np.array([PAD_HALF_WIDTH + margin, 0.5 * width + margin, PAD_HALF_LENGTH + margin])
+    origin = (points_world - p) @ R  # the points in the TCP frame; the gripper moving by +d is a point moving by -d
+    ray = -(R.T @ np.asarray(direction, float))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1, t2 = (lo - origin) / ray, (hi - origin) / ray
+    inside_slab = (origin >= lo) & (origin <= hi)
+    parallel = np.abs(ray) < 1e-12
+    t_near = np.where(parallel, np.where(inside_slab, -np.inf, np.inf), np.minimum(t1, t2))
+    t_far = np.where(parallel, np.where(inside_slab, np.inf, -np.inf), np.maximum(t1, t2))
+    enter, leave = t_near.max(axis=1), t_far.min(axis=1)
+    hit = (enter <= leave) & (leave >= 0)
+    return float(np.maximum(enter[hit], 0.0).min()) if hit.any() else math.inf
 
 
 def _offset(T: np.ndarray, delta_world: np.ndarray) -> np.ndarray:
@@ -237,13 +265,18 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
         seg_release = Segment(Phase.RELEASE, release, cfg.release_time, g_closed, g_release)
         seg_retreat = Segment(Phase.RETREAT, retreat, _line_duration(retreat, cfg.retreat_distance, cfg.approach_speed, cfg),
                               g_release, g_release)
-        if task.insertion.search_radius > 0:
-            # the hole's clearance is far below the pose error: feel for it instead of trusting the line
+        if task.insertion.guarded:
+            # the fit or the seat's depth is finer than the pose error: feel for it instead of trusting the line;
+            # a seek past the seat goes no farther than the fingers clear B (from B's estimated pose)
+            seek = task.insertion.seek_depth
+            if seek > 0:
+                free = fingers_free_travel(T_place, width, ins_world, verts_b, cfg.seek_finger_margin)
+                seek = max(0.0, min(seek, free - cfg.seek_clearance))
             steps.append(GuardedInsertion(insert=seg_insert, release=seg_release, retreat=seg_retreat,
                                           T_world_tcp_start=T_pre_ins, T_world_tcp_seat=T_place, axis=ins_world,
                                           radius=task.insertion.search_radius, pitch=task.insertion.search_pitch, ik=ik,
                                           retreat_distance=cfg.retreat_distance, release_swing=swing, config=cfg.search,
-                                          pattern=task.insertion.search_pattern))
+                                          pattern=task.insertion.search_pattern, seek_depth=seek))
         else:
             steps += [seg_insert, seg_release, seg_retreat]
         return Plan(steps=steps, T_a_tcp=T_a_tcp, T_world_tcp_grasp=T_grasp, T_world_tcp_place=T_place,

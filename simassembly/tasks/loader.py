@@ -29,7 +29,7 @@ TOP_KEYS = ("name", "description", "family", "mount", "shape", "split", "initial
 REQUIRED_KEYS = ("name", "family", "mount", "shape", "split", "success")
 GENERIC_SUCCESS_KEYS = ("max_translation_mm", "max_rotation_deg", "settle_s")
 CONTACT_SUCCESS_KEYS = ("rests_on_b", "max_penetration_mm")  # optional, any task: A rests on B (eval/checks.py)
-INSERTION_KEYS = ("search_radius_mm", "search_pitch_mm", "search_pattern")
+INSERTION_KEYS = ("search_radius_mm", "search_pitch_mm", "search_pattern", "seek_depth_mm")
 _UNIT_SCALE = {"mm": 1e-3, "deg": math.pi / 180.0, "": 1.0}
 
 
@@ -148,7 +148,8 @@ def _insertion(raw: dict, where: str) -> InsertionSpec:
     try:  # InsertionSpec validates search_pattern
         return InsertionSpec(search_radius=float(ins.get("search_radius_mm", 0.0)) / 1000.0,
                              search_pitch=float(ins.get("search_pitch_mm", 1.0)) / 1000.0,
-                             search_pattern=ins.get("search_pattern", "spiral"))
+                             search_pattern=ins.get("search_pattern", "spiral"),
+                             seek_depth=float(ins.get("seek_depth_mm", 0.0)) / 1000.0)
     except ConfigError as exc:
         raise ConfigError(f"{where}: {exc}") from None
 

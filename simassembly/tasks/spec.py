@@ -73,11 +73,22 @@ class InsertionSpec:
     * ``peck`` (a lid's lip into a rim, a cap onto a neck): lifts A off, steps to the next point of
       that spiral (points ``search_pitch`` apart) and lowers it again under force guard, until it goes
       down past the contact: no dragging over the rim, which would turn a lid held by its knob in the hand.
+
+    ``seek_depth`` > 0 [m]: when A reaches the estimated seat without touching anything, it goes on,
+    compliant and under force guard, up to this far past it until it touches, and is released there: the
+    depth at which A sits in B (a stem on a vase's floor) is the estimate's least certain coordinate, and
+    contact measures it. With ``search_radius`` 0 the way to the seat stays the stiff straight line.
     """
 
     search_radius: float = 0.0  # [m], 0..0.05
     search_pitch: float = 0.001  # [m], (0, 0.05]
     search_pattern: str = "spiral"  # one of SEARCH_PATTERNS
+    seek_depth: float = 0.0  # [m], 0..0.05
+
+    @property
+    def guarded(self) -> bool:
+        """True when the plan ends with the guarded insertion (a search, a seek or both) instead of a stiff line."""
+        return self.search_radius > 0 or self.seek_depth > 0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.search_radius <= 0.05:
@@ -86,6 +97,8 @@ class InsertionSpec:
             raise ConfigError(f"insertion search_pitch {self.search_pitch!r} m: must be in (0, 0.05] m")
         if self.search_pattern not in SEARCH_PATTERNS:
             raise UnknownNameError("insertion search_pattern", str(self.search_pattern), SEARCH_PATTERNS)
+        if not 0.0 <= self.seek_depth <= 0.05:
+            raise ConfigError(f"insertion seek_depth {self.seek_depth!r} m: must be in 0..0.05 m")
 
 
 @dataclass(frozen=True)
