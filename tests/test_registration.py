@@ -166,3 +166,41 @@ def test_refinement_leaves_the_ideal_sensor_exact_and_changes_a_miscalibrated_sc
         shift_r = np.linalg.norm(r.mean(0) - e.mean(0))
         shift_u = np.linalg.norm(u.mean(0) - e.mean(0))
         assert shift_r < 1.5e-3 < shift_u
+
+
+# ----------------------------------------------------------------------------- the perception version in results
+def test_resume_refuses_realistic_trials_of_an_older_pipeline_and_keeps_ideal_ones(tmp_path):
+    import json
+
+    from simassembly.eval.results import load_results, summarize, write_json_atomic
+    from simassembly.eval.runner import RunConfig
+    from simassembly.sim.sensor import PERCEPTION_VERSION
+
+    realistic, ideal = RunConfig(task="cup", policy="oracle", sensor="realistic"), RunConfig(task="cup", policy="oracle")
+    path = tmp_path / "r.json"
+    write_json_atomic(path, summarize(realistic, []))
+    assert json.loads(path.read_text())["perception"] == f"v{PERCEPTION_VERSION}"
+    assert load_results(path, realistic, None) == []
+    old = json.loads(path.read_text())
+    del old["perception"]  # written before the version was recorded: version 1, no extrinsic refinement
+    path.write_text(json.dumps(old))
+    with pytest.raises(ConfigError, match="perception 'v1'.*'v2'"):
+        load_results(path, realistic, None)
+    write_json_atomic(path, summarize(ideal, []))
+    old = json.loads(path.read_text())
+    assert old.pop("perception") == "exact"
+    path.write_text(json.dumps(old))
+    assert load_results(path, ideal, None) == []  # the ideal sensor's clouds are the same in every version
+
+
+def test_datasets_and_sweeps_record_the_pipeline():
+    from simassembly.eval.datasets import build_dataset
+    from simassembly.eval.sensor_sweep import SensorSweepConfig, store_key
+    from simassembly.sim.sensor import PERCEPTION_VERSION, perception_tag
+
+    task = get_task("cup")
+    data = build_dataset(task, split="train", n_shapes=1, n_points=64, progress=False, sensor="realistic")
+    assert str(data["perception"]) == f"v{PERCEPTION_VERSION}" == perception_tag(REALISTIC)
+    assert perception_tag(get_sensor("ideal")) == "exact"
+    key = store_key(task, SensorSweepConfig(tasks=("cup",), scales=(0.0, 1.0), policy="oracle"), None)
+    assert key["perception_version"] == PERCEPTION_VERSION

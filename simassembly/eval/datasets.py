@@ -32,7 +32,7 @@ import numpy as np
 from ..errors import ConfigError, SimAssemblyError, UnknownNameError
 from ..families.base import ObjectPair
 from ..geometry import Symmetry, invert_pose, make_pose, random_rotation
-from ..sim.sensor import IDEAL, SensorModel, get_sensor
+from ..sim.sensor import IDEAL, SensorModel, get_sensor, perception_tag
 from ..tasks import TaskSpec
 
 MAX_DISCRETE = 8
@@ -161,6 +161,7 @@ def build_dataset(task: TaskSpec, split: str, n_shapes: int, n_points: int = 102
     data = {k: np.stack(v) for k, v in rows.items()}
     data["shape_digest"] = np.array(shape_digest(task))
     data["sensor"] = np.array(sensor_label(sensor, sensor_noise_scale, sensor_randomise))
+    data["perception"] = np.array(perception_tag(model))
     data["scans_per_shape"] = np.array(scans_per_shape)
     for k in list(data):
         if k.startswith(("full_cloud", "cam_cloud")):

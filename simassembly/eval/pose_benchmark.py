@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import SimAssemblyError
 from ..geometry import Symmetry
 from ..policies import PolicyOptions, make_policy
-from ..sim.sensor import get_sensor
+from ..sim.sensor import get_sensor, perception_tag
 from ..tasks import get_task
 from .datasets import build_dataset, check_digest, dataset_path, load_dataset, sensor_label
 from .metrics import pose_errors
@@ -65,6 +65,9 @@ def held_out_data(task_name: str, n_shapes: int, data_dir: Path, sensor: str = "
             data = None  # test data is a cache: rebuild it from the current shapes
     if data is not None and str(data.get("sensor", "ideal")) != label:
         data = None  # clouds of another sensor (or from before sensor models, when they were all ideal)
+    model = get_sensor(sensor, sensor_noise_scale)
+    if data is not None and str(data.get("perception", perception_tag(model, version=1))) != perception_tag(model):
+        data = None  # clouds of an older perception pipeline (sim/sensor.py, PERCEPTION_VERSION)
     if data is None or len(data["shape_seed"]) < n_shapes:
         data = build_dataset(task, "test", n_shapes, sensor=sensor, sensor_noise_scale=sensor_noise_scale)
         path.parent.mkdir(parents=True, exist_ok=True)

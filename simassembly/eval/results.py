@@ -21,6 +21,7 @@ from typing import IO
 
 from ..errors import ConfigError
 from ..policies import options_tuple
+from ..sim.sensor import get_sensor, perception_tag
 from ..tasks import TaskSpec
 from .runner import RunConfig
 from .stages import STAGES, Stage
@@ -85,6 +86,13 @@ def counted(results: list[TrialResult]) -> list[TrialResult]:
     return [r for r in results if r.failure not in INFRASTRUCTURE_FAILURES]
 
 
+def run_perception(cfg: RunConfig, version: int | None = None) -> str:
+    """The perception tag of a run's clouds (``sim/sensor.py``, :func:`perception_tag`): its sensor's, in the
+    pipeline ``version`` (today's by default)."""
+    sensor = get_sensor(cfg.sensor, cfg.sensor_noise_scale)
+    return perception_tag(sensor) if version is None else perception_tag(sensor, version)
+
+
 def summarize(cfg: RunConfig, results: list[TrialResult], task_sha256: str | None = None,
               policy_fingerprint: str | None = None) -> dict:
     results = sorted(results, key=lambda r: r.seed)
@@ -96,7 +104,7 @@ def summarize(cfg: RunConfig, results: list[TrialResult], task_sha256: str | Non
         "n_infrastructure_failures": len(results) - n,
         "success_lower_bound_95": success_lower_bound(k, n), "config": asdict(cfg),
         "task_file_sha256": task_sha256, "policy_fingerprint": policy_fingerprint,
-        "trials": [r.to_json() for r in results],
+        "perception": run_perception(cfg), "trials": [r.to_json() for r in results],
     }
 
 
@@ -209,6 +217,13 @@ def load_results(path: Path, cfg: RunConfig, task_sha256: str | None, policy_fin
     if diff:
         raise ConfigError(f"--resume: {str(path)!r} belongs to another run ({'; '.join(diff)}); "
                           "use the file's settings or another --json path")
+    # a file from before perception versions were recorded scanned with version 1; the ideal sensor's clouds
+    # are the exact render in every version
+    old_perception, now = raw.get("perception", run_perception(cfg, version=1)), run_perception(cfg)
+    if now != "exact" and old_perception != now:
+        raise ConfigError(f"--resume: {str(path)!r} holds clouds of perception {old_perception!r}, this code scans with "
+                          f"{now!r} (sim/sensor.py, PERCEPTION_VERSION): its trials would mix two pipelines; start a new "
+                          "--json file")
     old_sha = raw.get("task_file_sha256")
     if old_sha and task_sha256 and old_sha != task_sha256:
         raise ConfigError(f"--resume: task file of {cfg.task!r} changed since {str(path)!r} was written; "

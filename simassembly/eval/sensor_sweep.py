@@ -43,7 +43,7 @@ import numpy as np
 from ..errors import ConfigError, UnknownNameError
 from ..policies import LEARNED_NAMES, PolicyOptions, check_policy_spec, make_policy, options_tuple, policy_choices
 from ..provenance import git_commit
-from ..sim.sensor import get_sensor, sensor_names
+from ..sim.sensor import PERCEPTION_VERSION, get_sensor, sensor_names
 from ..tasks import TaskSpec, get_task
 from .backends import check_backend, open_pool
 from .metrics import success_interval
@@ -155,12 +155,12 @@ def sensor_digest(name: str) -> str:
 
 def store_key(task: TaskSpec, cfg: SensorSweepConfig, fingerprint: str | None) -> dict:
     """What stored trials must match to be reused: the task file as read, the policy (spec, options other than
-    the checkpoint's path, and the model's fingerprint, which identifies the checkpoint by its bytes) and the
-    sensor preset (its name and parameters)."""
+    the checkpoint's path, and the model's fingerprint, which identifies the checkpoint by its bytes), the
+    sensor preset (its name and parameters) and the perception pipeline's version (``sim/sensor.py``)."""
     opts = [[k, v] for k, v in cfg.options_for(task.name) if k != "checkpoint"]
     return {"version": STORE_VERSION, "sweep": "sensor_noise", "task": task.name, "task_file_sha256": task.sha256,
             "policy": cfg.policy, "policy_options": opts, "policy_fingerprint": fingerprint, "sensor": cfg.sensor,
-            "sensor_sha256": sensor_digest(cfg.sensor), "split": "test"}
+            "sensor_sha256": sensor_digest(cfg.sensor), "perception_version": PERCEPTION_VERSION, "split": "test"}
 
 
 # ------------------------------------------------------------------------------------------- trials

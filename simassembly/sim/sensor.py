@@ -285,6 +285,19 @@ def sense(sensor: SensorModel, depth: np.ndarray, masks: list[np.ndarray], f: fl
     return measured, masks, cam_pos + cam_mat @ T_cam_believed[:3, 3], cam_mat @ T_cam_believed[:3, :3]
 
 
+# What a non-ideal sensor's clouds go through, as a version: results, sweeps and cached clouds record it, so
+# clouds of another pipeline are never mixed with today's. 1: the depth filter and the outlier filter; 2: and
+# each camera's extrinsics refined on the workcell (registration.py). The ideal sensor's clouds are the exact
+# render in every version.
+PERCEPTION_VERSION = 2
+
+
+def perception_tag(sensor: SensorModel, version: int = PERCEPTION_VERSION) -> str:
+    """``"exact"`` for the ideal sensor (its clouds never change), else ``"v<version>"`` of the pipeline."""
+    return "exact" if sensor.is_ideal else f"v{version}"
+
+
+
 def correlated_noise(shape: tuple[int, int], sigma_px: float, rng: np.random.Generator) -> np.ndarray:
     """Unit-variance Gaussian noise (H,W) whose correlation falls off as a Gaussian of ``sigma_px`` [px]
     (white noise low-pass filtered, divided by the filter's exact gain); independent pixels at 0."""
