@@ -234,7 +234,8 @@ def test_export_writes_meshes_and_a_minimal_pair_toml_only(tmp_path, capsys):
     settings = tomllib.loads((out / "pairs.toml").read_text())  # the task's run settings go with the pairs, all of them
     ins = get_task("cup").insertion
     assert settings["insertion"] == {"search_radius_mm": pytest.approx(ins.search_radius * 1000),
-                                     "search_pitch_mm": pytest.approx(ins.search_pitch * 1000), "search_pattern": ins.search_pattern}
+                                     "search_pitch_mm": pytest.approx(ins.search_pitch * 1000), "search_pattern": ins.search_pattern,
+                                     "seek_depth_mm": pytest.approx(ins.seek_depth * 1000)}
     assert pairs_cli.main(["export", "--task", "cup", "--shapes", "1", "--out", str(out)]) == 2  # not empty: --force
     assert "--force" in capsys.readouterr().err
 
