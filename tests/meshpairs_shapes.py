@@ -93,8 +93,8 @@ def square_peg_and_block() -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
 def hex_nut_and_bolt() -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
     """A hex nut (across flats 29 mm, 16 mm tall, bore 19 mm) down a bolt's thread (16 mm) onto its shoulder (22 mm,
     narrower than the nut's flats: the fingers pass beside it), the thread 5 mm proud of the nut (the gripper's palm
-    clears it); it comes off along +z. Not in the trial tests: a grasp across the corners lets the nut turn in the hand
-    (docs/design.md, "Mesh pairs", limits)."""
+    clears it); it comes off along +z. Its grasps must hold it across its flats: across its corners it turns in the
+    hand."""
     bolt = _union([_box([-0.035, -0.035, 0.0], [0.035, 0.035, 0.010]), _cyl(0.011, 0.0095, 0.040, 32),
                    _cyl(0.008, 0.0395, 0.061, 32)])
     nut = _diff(_prism(0.017, 0.040, 0.056, 6), [_cyl(0.0095, 0.030, 0.070, 32)])
@@ -103,8 +103,8 @@ def hex_nut_and_bolt() -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
 
 def l_block_and_pocket() -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
     """An L-shaped block (arms 40 and 15 mm long, 20 mm wide, 35 mm tall: no symmetry) 12 mm deep in a matching pocket
-    off the centre of a plate (1 mm clearance); it comes out along +z. Not in the trial tests: with its 4 grasps some
-    start yaws have no IK path to the place (docs/design.md, "Mesh pairs", limits)."""
+    off the centre of a plate (1 mm clearance); it comes out along +z. Not in the trial tests: an asymmetric part with
+    few grasps may find no IK path to the place from some start yaws (docs/design.md, "Mesh pairs", limits)."""
     def ell(lo: float, hi: float, grow: float) -> trimesh.Trimesh:
         return _union([_box([0.010 - grow, -0.005 - grow, lo], [0.050 + grow, 0.015 + grow, hi]),
                        _box([0.010 - grow, 0.014, lo], [0.030 + grow, 0.030 + grow, hi])])

@@ -14,11 +14,11 @@ from simassembly.meshpairs import gripper
 from simassembly.meshpairs.config import parse_pair_config
 from simassembly.meshpairs.decompose import collision_pieces, exact_pieces, intrusion, is_convex
 from simassembly.meshpairs.frame import canonical_frame, check_placement, choose_mount, transform_mesh
-from simassembly.meshpairs.grasps import Plane, antipodal_grasps, contact_quality, grasp_clear
+from simassembly.meshpairs.grasps import GraspCandidate, Plane, antipodal_grasps, contact_quality, grasp_clear
 from simassembly.meshpairs.insertion import find_insertion
 from simassembly.meshpairs.massprops import mass_properties
 from simassembly.meshpairs.repair import repair_mesh
-from simassembly.meshpairs.rest import choose_start, stable_poses, tipping_angle
+from simassembly.meshpairs.rest import POSE_ALLOWANCE, build_stand, choose_start, stable_poses, tipping_angle
 from simassembly.meshpairs.surface import SurfaceDistance, sample_surface, winding_number
 from simassembly.meshpairs.symmetry import detect_symmetry, given_symmetry, same_symmetry, symmetry_about
 from simassembly.meshpairs.units import check_pair_extent, unit_scale
@@ -234,6 +234,33 @@ def test_a_slice_too_thin_to_stand_gets_a_stand_that_holds_it():
 
 
 # ----------------------------------------------------------------------------- mount and frame
+def test_a_stand_leaves_room_for_a_pose_estimate_that_is_off():
+    """A rod lying on a stand, picked from above at its middle: with the allowance, the gripper moved 15 mm along the
+    rod, across it or deeper meets neither the stand's cradle nor the table; a stand made without it is in the way."""
+    rod = _cyl(0.006, -0.06, 0.06)
+    rod.apply_transform(make_pose(axis_angle_to_matrix([0, 1.0, 0], math.pi / 2), [0, 0, 0.006]))  # along x, on z = 0
+    down, across = np.array([0, 0, -1.0]), np.array([0, 1.0, 0])
+    grasp = GraspCandidate(make_pose(np.column_stack([np.cross(across, down), across, down]), [0, 0, 0.006]), 0.012, 1.0, 0.0)
+    a = POSE_ALLOWANCE
+
+    def clear(stand) -> bool:
+        surface = sample_surface(stand.part.mesh, 20000).points
+        T_support_tcp = stand.T_support_a @ grasp.T_a_tcp
+        for offset in [(dx, dy, dz) for dx in (-a, 0, a) for dy in (-a, 0, a) for dz in (0, a)]:
+            T = T_support_tcp @ make_pose(translation=offset)
+            if gripper.points_in_envelope(transform_points(np.linalg.inv(T), surface), grasp.width).any():
+                return False
+            if transform_points(T, gripper.envelope_corners(grasp.width))[:, 2].min() < 0.0:
+                return False
+        return True
+
+    roomy = build_stand(rod, rod.center_mass, [grasp], Symmetry(), np.eye(4), allowance=a)
+    tight = build_stand(rod, rod.center_mass, [grasp], Symmetry(), np.eye(4), allowance=0.0)
+    assert roomy is not None and tight is not None
+    assert clear(roomy) and not clear(tight)
+    assert roomy.T_support_a[2, 3] == pytest.approx(tight.T_support_a[2, 3] + a, abs=0.001)  # lifted by the allowance
+
+
 def test_a_pair_modelled_upside_down_or_sideways_is_reframed():
     a, b = jar_and_lid()
     flip = make_pose(rot_x(math.pi), [0.0, 0.0, 0.3])  # the file has the jar upside down, the lid below it
@@ -291,7 +318,8 @@ def test_meshpairs_sits_beside_families():
 
 def test_the_gripper_boxes_hold_the_2f85_at_every_opening_wider_than_the_grasp():
     """Every collision geom of the gripper, at every opening from a part's width to fully open, lies in the boxes
-    that grasp checks use (meshpairs/gripper.py), and the pads' inner faces are at +-gap/2."""
+    that grasp checks use (meshpairs/gripper.py), and the pads' inner faces are at +-gap/2. At every opening the
+    pads span gripper.pad_centre_z +- half their length along the approach, and nothing reaches further ahead."""
     import mujoco
 
     from simassembly.sim import robot
@@ -310,6 +338,20 @@ def test_the_gripper_boxes_hold_the_2f85_at_every_opening_wider_than_the_grasp()
             v = np.array([[x, y, z] for x in (-sx, sx) for y in (-sy, sy) for z in (-sz, sz)])
         return v @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g]
 
+    from simassembly.hardware import PAD_HALF_LENGTH
+
+    for q in np.linspace(0.0, 0.8, 23):
+        d.qpos[ids.gripper_qpos_adr] = q
+        d.qpos[ids.mimic_qpos_adr] = ids.mimic_multipliers * q
+        mujoco.mj_forward(m, d)
+        gap = ids.pad_gap(m, d)
+        R, t = d.site_xmat[tcp].reshape(3, 3), d.site_xpos[tcp]
+        for name in ("left_pad", "right_pad"):
+            z = ((geom_points(m.geom(name).id) - t) @ R)[:, 2]
+            assert z.min() == pytest.approx(gripper.pad_centre_z(gap) - PAD_HALF_LENGTH, abs=3e-4), (gap, name)
+            assert z.max() == pytest.approx(gripper.pad_centre_z(gap) + PAD_HALF_LENGTH, abs=3e-4), (gap, name)
+        ahead = max(((geom_points(m.geom(n).id) - t) @ R)[:, 2].max() for n in robot.gripper_geom_names(m))
+        assert ahead <= gripper.finger_reach(gap) + 1e-4, gap
     for width in (0.01, 0.03, 0.06):
         for q in np.linspace(0.0, 0.8, 17):
             d.qpos[ids.gripper_qpos_adr] = q

@@ -1,13 +1,22 @@
 """Robot trials on mesh pairs (slow): pairs built here (a jar and its lid, a ring onto a post, a tile into a recess,
-a square peg in a square hole, a tall thin pin in a block, a 2 cm cap on a pin) are assembled by the oracle through the
-suite's own trial machinery, a displaced A fails the physical check, and procedural pairs exported as bare meshes come
-back with the generator's symmetry and insertion axis and assemble."""
+a square peg in a square hole, a tall thin pin in a block, a 2 cm cap on a pin, a hex nut on a bolt) are assembled by
+the oracle through the suite's own trial machinery, a displaced A fails the physical check, and procedural pairs
+exported as bare meshes come back with the generator's symmetry and insertion axis and assemble."""
 
 import math
 
 import numpy as np
 import pytest
-from meshpairs_shapes import jar_and_lid, ring_and_post, small_cap_and_pin, square_peg_and_block, tall_pin_and_block, tile_and_recess, write_pair
+from meshpairs_shapes import (
+    hex_nut_and_bolt,
+    jar_and_lid,
+    ring_and_post,
+    small_cap_and_pin,
+    square_peg_and_block,
+    tall_pin_and_block,
+    tile_and_recess,
+    write_pair,
+)
 
 from simassembly import pairs as pairs_cli
 from simassembly.eval.checks import check_trial
@@ -23,10 +32,11 @@ from simassembly.tasks.loader import pairs_task
 pytestmark = pytest.mark.slow
 
 # the square peg comes in a frame turned 20 degrees and moved off the origin (a user's frame, re-framed on loading);
-# the tall pin would topple standing and the small cap is too low to pick from the table: both start on a stand
+# the tall pin would topple standing and the small cap is too low to pick from the table: both start on a stand; the
+# hex nut must be held across its flats (across its corners it turns in the hand)
 FIXTURES = {"jar_and_lid": jar_and_lid, "ring_and_post": ring_and_post, "tile_and_recess": tile_and_recess,
             "square_peg_and_block": square_peg_and_block, "tall_pin_and_block": tall_pin_and_block,
-            "small_cap_and_pin": small_cap_and_pin}
+            "small_cap_and_pin": small_cap_and_pin, "hex_nut_and_bolt": hex_nut_and_bolt}
 ROUND_TRIP_SHAPES = 1  # test shapes per task here; the full measurement is in the design doc ("Mesh pairs")
 
 

@@ -4,22 +4,28 @@ For each TCP orientation (closing line y over a hemisphere of directions, approa
 A's dense surface samples are binned on a grid in the TCP's (x, z) plane; per cell the extreme y of the
 surface. Sliding windows over that grid give, at once for every TCP position, what the pads would meet:
 
-* contact zone (the middle of the pads, :data:`~.gripper.CONTACT_HALF_X` x :data:`~.gripper.CONTACT_HALF_Z`):
-  the part's extent across the closing line there is the grasp width, its middle the TCP;
-* finger band (the fingers' whole sweep along z): the part must be no wider anywhere in it, so the
-  pads close on the contact and nothing else;
+* contact zone (the pads' face at the grasp's opening, :data:`~.gripper.CONTACT_HALF_X` across and
+  :func:`~.gripper.contact_band` along the approach; one band per range of openings,
+  :func:`~.gripper.opening_bands`, as the pads slide along the approach when the gripper opens): the part's
+  extent across the closing line there is the grasp width, its middle the TCP;
+* fingertip band (as far ahead as the fingertips reach at that opening, :func:`~.gripper.finger_reach`): the
+  part must be no wider anywhere in it, so the pads close on the contact and nothing else;
 * palm and base windows (behind the pads): empty.
 
 Kept: widths within the stroke; contacts whose surface normals lie within the friction cone (a safety
-factor :data:`CONE_SAFETY` on ``atan(friction)``) and that are a line or a face on each pad, not a point
-(:data:`MIN_PATCH`: a ball between flat pads turns about the closing line). Ranked by contact coverage, closeness to A's centre of
-mass (less torque on the pads) and the contact normals' alignment; then spread out (no two within
-:data:`MIN_SEPARATION`). :func:`grasp_clear` checks a grasp's gripper space against other geometry
-(B assembled, the table at a rest pose, a stand), see ``gripper.py``. Lengths in metres.
+factor :data:`CONE_SAFETY` on ``atan(friction)``; the mean normal and the median sample's, so a prism's edge
+between two leaning faces is refused) and that are a line or a face on each pad, not a point
+(:data:`MIN_PATCH`: a ball between flat pads turns about the closing line). Ranked by contact coverage,
+closeness to A's centre of mass, the lever arm of the loads A meets in the hand about the closing line (:func:`torque_arms`: a parallel
+jaw resists that torque by friction alone; grasps more than :data:`ARM_SLACK` worse than the best are left
+out) and the contact normals' alignment; then spread out (no two within :data:`MIN_SEPARATION`).
+:func:`grasp_clear` checks a grasp's gripper space against other geometry (B assembled, the table at a rest
+pose, a stand), see ``gripper.py``. Lengths in metres.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -34,26 +40,34 @@ from . import gripper
 from .insertion import fibonacci_sphere
 from .surface import SurfaceSample, sample_surface
 
-MIN_PATCH = 0.006  # [m] each pad's contact must be this long (a line or a face; a ball that fits the stroke gives < 6 mm)
+MIN_PATCH = 0.008  # [m] each pad's contact must be this long (a line or a face; a ball that fits the stroke gives < 6 mm, its facets up to 7)
 CONE_SAFETY = 0.5  # a contact normal may lean at most this share of the friction cone's half-angle off the closing line
 MIN_SEPARATION = (0.006, math.radians(20.0))  # [m], [rad]: two kept grasps differ by more than either
 N_CLOSING, N_APPROACH = 32, 12
 WIDTH_TOLERANCE = 0.0008  # [m] the part may be this much wider elsewhere in the finger band than at the contact
 CLEARANCE_MARGIN = 0.002  # [m] the gripper's boxes grown by this for clearance checks
+ARM_WEIGHT = 2.0  # score per unit of torque_arms / A's size: the windows that hold A nearest its loads are tried first
+ARM_SLACK = 0.010  # [m] grasps whose torque arm exceeds the best grasp's by more than this are left out
 _SAMPLES = 20000
 _TRIED_PER_FRAME, _KEPT_PER_FRAME, _POOR_PER_FRAME = 16, 3, 4
 _EDGE = 0.0015  # [m] a contact patch's centre stays this far inside the contact zone
+# corners of gripper.envelope_corners(0.0) on a finger's inner face (y = 0 there): +1 / -1 as they move out to +-w/2
+# (boxes 0 and 2 are the +y fingertip and finger, 1 and 3 the -y ones; 8 corners a box)
+_CORNER_SIDE = np.where(np.isclose(gripper.envelope_corners(0.0)[:, 1], 0.0),
+                        np.repeat([1.0, -1.0, 1.0, -1.0, 0.0, 0.0, 0.0], 8), 0.0)
 
 
 @dataclass(frozen=True)
 class GraspCandidate:
-    """A grasp on A: ``T_a_tcp`` (4x4, A's frame), ``width`` [m], ``quality`` (higher is better) and the worst
-    contact normal's angle off the closing line ``cone`` [rad]."""
+    """A grasp on A: ``T_a_tcp`` (4x4, A's frame), ``width`` [m], ``quality`` (higher is better), the worst
+    contact normal's angle off the closing line ``cone`` [rad] and the lever arm about the closing line of the loads
+    A meets in the hand ``arm`` [m] (:func:`torque_arms`)."""
 
     T_a_tcp: np.ndarray
     width: float
     quality: float
     cone: float
+    arm: float = 0.0
 
 
 def _window(arr: np.ndarray, axis: int, lo: int, hi: int, fn, fill: float) -> np.ndarray:
@@ -154,73 +168,114 @@ class Plane:
         return Plane(n, float(height - T_support_a[2, 3]))
 
 
+def torque_arms(T_a_tcp: np.ndarray, com: np.ndarray, loads: Sequence[np.ndarray]) -> np.ndarray:
+    """For TCP poses (N,4,4 or 4,4; A's frame), the largest lever arm [m] about the closing line of a force through A's
+    centre of mass ``com`` along any of ``loads`` (unit directions, A's frame): the torque the pads must hold by
+    friction alone, per unit of that force. (N,) zeros without loads."""
+    T = np.asarray(T_a_tcp, float).reshape(-1, 4, 4)
+    arms = np.zeros(len(T))
+    r = np.asarray(com, float)[None] - T[:, :3, 3]
+    for d in loads:
+        u = np.cross(T[:, :3, 1], np.asarray(d, float)[None])
+        n = np.linalg.norm(u, axis=1)
+        arms = np.maximum(arms, np.where(n > 1e-9, np.abs(np.einsum("ij,ij->i", r, u)) / np.maximum(n, 1e-9), 0.0))
+    return arms
+
+
 def antipodal_grasps(mesh: trimesh.Trimesh, com: np.ndarray, friction: float = 0.8, max_grasps: int = 60,
                      obstacles: np.ndarray | None = None, planes: Sequence[Plane] = (), approach_within: tuple[np.ndarray, float] | None = None,
                      extra_closing: list[np.ndarray] | None = None, seed: int = 0,
-                     sample: SurfaceSample | None = None) -> list[GraspCandidate]:
+                     sample: SurfaceSample | None = None, loads: Sequence[np.ndarray] = ()) -> list[GraspCandidate]:
     """Up to ``max_grasps`` spread-out antipodal grasps on the closed ``mesh`` (A's frame), best first.
 
     ``obstacles``: points (A's frame [m]; B assembled and swept along the insertion) that must lie outside the
     gripper's space; ``planes``: half-spaces the whole gripper must stay in, by :data:`CLEARANCE_MARGIN`;
     ``approach_within``: (a unit direction d in A's frame, cos c): only approaches z with z . d >= c (e.g. within 60
-    degrees of straight down at a rest pose).
+    degrees of straight down at a rest pose); ``loads``: directions (A's frame) of the forces A meets in the hand (the
+    insertion, gravity): grasps whose closing line passes more than :data:`ARM_SLACK` further from their line through
+    the centre of mass than the best grasp's are left out (:func:`torque_arms`).
     """
     s = sample or sample_surface(mesh, _SAMPLES, seed)
     size = float((mesh.bounds[1] - mesh.bounds[0]).max())
     h = max(0.001, size / 120.0)  # grid cell [m]
     cone_max = CONE_SAFETY * math.atan(friction)
     cx = int(round(gripper.CONTACT_HALF_X / h))
-    cz = int(round(gripper.CONTACT_HALF_Z / h))
-    fx = int(math.ceil(gripper.FINGER_HALF_X / h))
-    fz = (int(math.floor(gripper.FINGER_Z[0] / h)), int(math.ceil(gripper.FINGER_Z[1] / h)))
+    tx = int(math.ceil(gripper.TIP_HALF_X / h))
     px = int(math.ceil(gripper.PALM_HALF_X / h))
     pz = (int(math.floor(gripper.PALM_Z[0] / h)), int(math.floor(gripper.PALM_Z[1] / h)))
     bx = int(math.ceil(gripper.BASE_HALF / h))
     bz = (int(math.floor(gripper.WRIST_Z[0] / h)), int(math.floor(gripper.BASE_Z[1] / h)))
+    # per range of openings: the pads' contact band and the fingertips' reach (the fingers swing on an arc)
+    bands = []
+    for w0, w1 in gripper.opening_bands():
+        z0, z1 = gripper.contact_band(w0, w1)
+        reach = gripper.finger_reach(w0)
+        bands.append((w0, w1, (int(math.ceil(z0 / h)), int(math.floor(z1 / h))),
+                      (int(math.floor(gripper.TIP_Z0 / h)), int(math.ceil(reach / h))), gripper.envelope_corners(0.0, reach)))
+    ahead = max(b[2][1] for b in bands)  # [cells] the contact bands' furthest reach ahead of the TCP
     obs = None if obstacles is None or not len(obstacles) else np.asarray(obstacles, float)
     tree = cKDTree(s.points)
-    corners0 = gripper.envelope_corners(0.0)  # the finger boxes' inner faces (y = 0 here) move out to +-w/2
-    side = np.zeros(len(corners0))  # +1 / -1 on the +y / -y finger's inner face, 0 elsewhere
-    side[0:8] = np.isclose(corners0[0:8, 1], 0.0)
-    side[8:16] = -1.0 * np.isclose(corners0[8:16, 1], 0.0)
     special = special_directions(mesh)
-    approaches = [*special, *(-d for d in special)] + ([approach_within[0]] if approach_within is not None else [])
+    approaches = [*special, *(-d for d in special)]
+    closing = [*special, *(extra_closing or [])]
+    if approach_within is not None:  # and the closing lines square to both that approach and one of A's directions
+        d = np.asarray(approach_within[0], float)
+        approaches.append(d)
+        closing += [c / np.linalg.norm(c) for c in (np.cross(v, d) for v in special) if np.linalg.norm(c) > 0.2]
     pool: list[GraspCandidate] = []
-    for R in _frames([*special, *(extra_closing or [])], approaches):
+    for R in _frames(closing, approaches):
         if approach_within is not None and float(R[:, 2] @ approach_within[0]) < approach_within[1]:
             continue
         q = s.points @ R  # (x, y, z) of every sample in this orientation
         lo = q.min(axis=0)
+        lo[2] -= ahead * h  # TCP positions short of A along the approach too: the pads reach past the TCP onto it
         ix = ((q[:, 0] - lo[0]) / h).astype(int)
         iz = ((q[:, 2] - lo[2]) / h).astype(int)
         nx, nz = ix.max() + 1, iz.max() + 1
         ymax, ymin = _cell_extremes(ix * nz + iz, q[:, 1], nx, nz)
         occupied = np.isfinite(ymax).astype(float)
-        c_hi = _box_window(ymax, (-cx, cx), (-cz, cz), np.max, -np.inf)
-        c_lo = _box_window(ymin, (-cx, cx), (-cz, cz), np.min, np.inf)
-        f_hi = _box_window(ymax, (-fx, fx), fz, np.max, -np.inf)
-        f_lo = _box_window(ymin, (-fx, fx), fz, np.min, np.inf)
-        palm = np.maximum(_box_window(occupied, (-px, px), pz, np.max, 0.0), _box_window(occupied, (-bx, bx), bz, np.max, 0.0))
-        cover = _box_window(occupied, (-cx, cx), (-cz, cz), np.mean, 0.0)
-        width = c_hi - c_lo
-        ok = (np.isfinite(width) & (width >= gripper.MIN_GRASP_WIDTH) & (width <= gripper.MAX_GRASP_WIDTH)
-              & (f_hi <= c_hi + WIDTH_TOLERANCE) & (f_lo >= c_lo - WIDTH_TOLERANCE) & (palm == 0))
-        if not ok.any():
+        palm = np.maximum(_box_window(occupied, (-px, px), pz, np.max, 0.0), _box_window(occupied, (-bx, bx), bz, np.max, 0.0)) == 0
+        if not palm.any():
             continue
-        ii, kk = np.nonzero(ok)
-        widths = width[ii, kk]
-        centre = np.stack([lo[0] + (ii + 0.5) * h, 0.5 * (c_hi[ii, kk] + c_lo[ii, kk]), lo[2] + (kk + 0.5) * h], 1)
+        # across the closing line first (shared by every band), then along the approach per band
+        x_hi, x_lo = _window(ymax, 0, -cx, cx, np.max, -np.inf), _window(ymin, 0, -cx, cx, np.min, np.inf)
+        x_cover = _window(occupied, 0, -cx, cx, np.mean, 0.0)
+        t_hi, t_lo = _window(ymax, 0, -tx, tx, np.max, -np.inf), _window(ymin, 0, -tx, tx, np.min, np.inf)
+        found = []  # per band: (cell i, cell k, width, y centre, cover, band)
+        for b, (w0, w1, (cz0, cz1), fz, _) in enumerate(bands):
+            c_hi = _window(x_hi, 1, cz0, cz1, np.max, -np.inf)
+            c_lo = _window(x_lo, 1, cz0, cz1, np.min, np.inf)
+            with np.errstate(invalid="ignore"):
+                width = c_hi - c_lo
+                ok = palm & np.isfinite(width) & (width >= max(w0, gripper.MIN_GRASP_WIDTH)) & (width <= w1)
+            if not ok.any():
+                continue
+            # the part is no wider anywhere the fingertips sweep than at the contact (so the pads close on it)
+            ok &= (_window(t_hi, 1, fz[0], fz[1], np.max, -np.inf) <= c_hi + WIDTH_TOLERANCE)
+            ok &= (_window(t_lo, 1, fz[0], fz[1], np.min, np.inf) >= c_lo - WIDTH_TOLERANCE)
+            if not ok.any():
+                continue
+            ii, kk = np.nonzero(ok)
+            cover = _window(x_cover, 1, cz0, cz1, np.mean, 0.0)[ii, kk]
+            found.append((ii, kk, width[ii, kk], 0.5 * (c_hi[ii, kk] + c_lo[ii, kk]), cover, np.full(len(ii), b)))
+        if not found:
+            continue
+        ii, kk, widths, yc, cover, band = (np.concatenate(a) for a in zip(*found, strict=True))
+        centre = np.stack([lo[0] + (ii + 0.5) * h, yc, lo[2] + (kk + 0.5) * h], 1)
         origin = centre @ R.T  # TCP positions in A's frame
         keep = np.ones(len(origin), bool)
         for plane in planes:  # the gripper's lowest corner over each plane, per window (corners move with the width)
-            base = (corners0 @ R.T) @ plane.normal  # (32,)
-            shift = side * float(R[:, 1] @ plane.normal)  # d/d(w/2) of each corner's height
-            low = (base[None, :] + 0.5 * widths[:, None] * shift[None, :]).min(axis=1)
+            base = np.stack([(c @ R.T) @ plane.normal for *_, c in bands])[band]  # (N, 56) at zero width, the band's reach
+            shift = _CORNER_SIDE * float(R[:, 1] @ plane.normal)  # d/d(w/2) of each corner's height
+            low = (base + 0.5 * widths[:, None] * shift[None]).min(axis=1)
             keep &= origin @ plane.normal + low >= plane.offset + CLEARANCE_MARGIN
         if not keep.any():
             continue
-        ii, kk, widths, origin = ii[keep], kk[keep], widths[keep], origin[keep]
-        score = cover[ii, kk] - 0.5 * np.linalg.norm(origin - com, axis=1) / size
+        ii, kk, widths, origin, cover = ii[keep], kk[keep], widths[keep], origin[keep], cover[keep]
+        Ts = np.repeat(make_pose(R)[None], len(origin), 0)
+        Ts[:, :3, 3] = origin
+        arms = torque_arms(Ts, com, loads)
+        score = cover - 0.5 * np.linalg.norm(origin - com, axis=1) / size - ARM_WEIGHT * arms / size
         # the best window of each region of A first (a stem as well as a head), then the next best of each
         region = np.floor(origin / (size / 6.0)).astype(int)
         order = np.argsort(-score)
@@ -232,17 +287,26 @@ def antipodal_grasps(mesh: trimesh.Trimesh, com: np.ndarray, friction: float = 0
             w = float(widths[j])
             if obs is not None and gripper.points_in_envelope((obs - origin[j]) @ R, w, CLEARANCE_MARGIN).any():
                 continue
-            cone, patch = contact_quality(s, make_pose(R, origin[j]), w, tree=tree)
+            cone, patch = contact_quality(s, Ts[j], w, tree=tree)
             if cone > cone_max or patch < MIN_PATCH:
                 poor += 1
                 if poor >= _POOR_PER_FRAME and not kept:  # this orientation meets A badly everywhere (a ball): the next
                     break
                 continue
-            pool.append(GraspCandidate(make_pose(R, origin[j]), w, float(score[j]) - cone / math.pi + min(patch, 0.012) / 0.012, cone))
+            pool.append(GraspCandidate(Ts[j], w, float(score[j]) - cone / math.pi + min(patch, 0.012) / 0.012, cone, float(arms[j])))
             kept += 1
             if kept >= _KEPT_PER_FRAME:
                 break
-    return _spread(pool, size, max_grasps)
+    return _spread(keep_levered(pool, com, loads), size, max_grasps)
+
+
+def keep_levered(grasps: Sequence[GraspCandidate], com: np.ndarray, loads: Sequence[np.ndarray]) -> list[GraspCandidate]:
+    """``grasps`` (in order) whose :func:`torque_arms` for ``loads`` is at most :data:`ARM_SLACK` more than the best one's,
+    their ``arm`` set to it; all of them without loads."""
+    if not grasps or not loads:
+        return list(grasps)
+    arms = torque_arms(np.stack([g.T_a_tcp for g in grasps]), com, loads)
+    return [dataclasses.replace(g, arm=float(a)) for g, a in zip(grasps, arms, strict=True) if a <= arms.min() + ARM_SLACK]
 
 
 def _spread(pool: list[GraspCandidate], size: float, max_grasps: int) -> list[GraspCandidate]:
@@ -279,13 +343,17 @@ def _angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
 
 def contact_quality(sample: SurfaceSample, T_a_tcp: np.ndarray, width: float, band: float = 0.0001,
                     tree: cKDTree | None = None) -> tuple[float, float]:
-    """How well the pads hold at a grasp: (the larger angle [rad] between a pad's contact normal (the mean surface
-    normal within ``band`` of the part's extreme in the contact zone) and the closing line, the smaller extent [m] of
-    the two contact patches). A patch of a point (a sphere between flat pads) lets the part turn about the closing
-    line; (pi, 0) when a side has no contact."""
+    """How well the pads hold at a grasp: (the larger, over the two pads, of the angle [rad] between the contact
+    normal and the closing line, the smaller extent [m] of the two contact patches). A pad's contact is the surface
+    within ``band`` of the part's extreme on the pad's face (:func:`~.gripper.contact_band` at this ``width``); its
+    angle is the larger of its mean normal's and its samples' median angle, so an edge between two faces that both
+    lean off the closing line (a prism held across its corners) counts as leaning, though their mean lies along it.
+    A patch of a point (a sphere between flat pads) lets the part turn about the closing line; (pi, 0) when a side
+    has no contact."""
     R, t = T_a_tcp[:3, :3], T_a_tcp[:3, 3]
-    # the contacts lie within the zone at about +-width/2 across (the width is the zone's extent there)
-    reach = math.hypot(gripper.CONTACT_HALF_X, gripper.CONTACT_HALF_Z) + 0.003
+    z0, z1 = gripper.contact_band(width)
+    # the contacts lie on the pads' faces at about +-width/2 across (the width is the zone's extent there)
+    reach = math.hypot(gripper.CONTACT_HALF_X, max(abs(z0), abs(z1))) + 0.003
     ends = t + np.outer([0.5 * width, -0.5 * width], R[:, 1])
     if tree is None:
         near = np.flatnonzero(np.linalg.norm(sample.points[:, None] - ends[None], axis=2).min(axis=1) <= reach)
@@ -293,7 +361,7 @@ def contact_quality(sample: SurfaceSample, T_a_tcp: np.ndarray, width: float, ba
         near = np.unique(np.concatenate([np.asarray(tree.query_ball_point(e, reach), int) for e in ends]))
     q = (sample.points[near] - t) @ R
     n = sample.normals[near] @ R
-    zone = (np.abs(q[:, 0]) <= gripper.CONTACT_HALF_X) & (np.abs(q[:, 2]) <= gripper.CONTACT_HALF_Z)
+    zone = (np.abs(q[:, 0]) <= gripper.CONTACT_HALF_X) & (q[:, 2] >= z0) & (q[:, 2] <= z1)
     if not zone.any():
         return math.pi, 0.0
     worst, patch = 0.0, math.inf
@@ -301,12 +369,13 @@ def contact_quality(sample: SurfaceSample, T_a_tcp: np.ndarray, width: float, ba
         side = zone & (sign * q[:, 1] >= sign * (q[zone, 1].max() if sign > 0 else q[zone, 1].min()) - band)
         if not side.any():
             return math.pi, 0.0
+        along = np.clip(sign * n[side][:, 1], -1.0, 1.0)  # each sample normal's cosine to the closing line
         m = n[side].mean(axis=0)
         m /= max(np.linalg.norm(m), 1e-12)
-        worst = max(worst, math.acos(max(-1.0, min(1.0, sign * float(m[1])))))
+        worst = max(worst, math.acos(max(-1.0, min(1.0, sign * float(m[1])))), math.acos(float(np.median(along))))
         xz = q[side][:, [0, 2]]
-        centre = np.abs(xz.mean(axis=0))
-        if centre[0] > gripper.CONTACT_HALF_X - _EDGE or centre[1] > gripper.CONTACT_HALF_Z - _EDGE:
+        cx, cz = xz.mean(axis=0)
+        if abs(cx) > gripper.CONTACT_HALF_X - _EDGE or not z0 + _EDGE <= cz <= z1 - _EDGE:
             return math.pi, 0.0  # the part is widest at the zone's edge: it touches the pad further out, not here
         # the patch's length: 4 standard deviations along its main direction (a segment's length, a disc's diameter)
         spread = float(np.linalg.eigvalsh(np.cov(xz.T)).max()) if len(xz) > 2 else 0.0

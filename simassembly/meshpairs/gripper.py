@@ -2,29 +2,45 @@
 
 TCP frame (docs/design.md, "Frames and conventions"): origin midway between the pads' inner faces, +z the
 approach, +y the closing line, x = y x z. The boxes bound the gripper's collision geoms at every opening
-(measured on the robot model; ``tests/test_meshpairs_grasps.py`` checks them against the compiled model):
-the fingers (pads, inner and outer fingers and knuckles on each side of the closing line), the palm
-(inner knuckles and the base's neck behind the pads), the base's round body and the wrist behind it. The pads themselves move
-along z by about -12..+2 mm as the gripper opens (the fingers swing on an arc), so a contact is
-trusted only within :data:`CONTACT_HALF_Z` of the TCP and the pads are given the whole band they sweep.
-Lengths in metres.
+(measured on the robot model; ``tests/test_meshpairs_annotations.py`` checks them against the compiled model):
+on each side of the closing line a fingertip (pad and inner finger, as wide as the pad) and the finger
+behind it (outer finger and knuckles), the palm (inner knuckles and the base's neck behind the pads), the
+base's round body and the wrist behind it.
+
+The fingers swing on an arc: as the gripper opens from a 13 mm gap to fully open the pads slide back along
+the approach by 14 mm (:func:`pad_centre_z`, from the model's kinematics). So the pads' face at a grasp's
+opening is known (:func:`contact_band`, where a contact is trusted), and the fingertips reach furthest
+ahead of the TCP at the grasp itself, less far at every wider opening the gripper passes on its way in
+(:func:`finger_reach`). Lengths in metres.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..hardware import GRIPPER_MAX_OPENING, PAD_HALF_WIDTH
+from ..hardware import GRIPPER_MAX_OPENING, PAD_HALF_LENGTH, PAD_HALF_WIDTH
 
-FINGER_HALF_X = 0.0135  # outer finger half-width across the closing line
-FINGER_Z = (-0.100, 0.021)  # knuckles behind to pad tips ahead, every opening
+# pad gap [m] -> the pads' centre along the TCP's z (approach) axis [m], at 17 finger-joint angles from open to
+# closed: the robot model's kinematics (the same table as sim/robot.py's; the tests measure both on the model)
+_OPENING_GAP = np.array([
+    0.086012, 0.081619, 0.077050, 0.072315, 0.067427, 0.062397, 0.057238, 0.051963, 0.046585,
+    0.041118, 0.035575, 0.029970, 0.024317, 0.018631, 0.012925, 0.007214, 0.001511,
+])  # fmt: skip
+_OPENING_PAD_Z = np.array([
+    -0.012180, -0.010350, -0.008640, -0.007040, -0.005560, -0.004210, -0.002980, -0.001890, -0.000930,
+    -0.000100, 0.000590, 0.001140, 0.001540, 0.001810, 0.001930, 0.001920, 0.001750,
+])  # fmt: skip
+FINGER_HALF_X = 0.0135  # outer finger half-width across the closing line (behind the fingertip)
+FINGER_Z0 = -0.100  # the knuckles' far end behind the TCP
+TIP_HALF_X = PAD_HALF_WIDTH + 0.0005  # the fingertip (pad, inner finger) half-width across the closing line
+TIP_Z0 = -0.024  # the fingertip section starts here: the outer finger ends 24.5 mm behind the TCP at every opening
+PAD_EDGE = 0.002  # [m] a contact this far inside the pad's edge still lies on the pad (its rounding, the pad's give)
 FINGER_OUTER_Y = 0.075  # the fingers' outer side at full opening
 FINGER_THICKNESS = 0.032  # pad inner face to the finger's outer side, closed on a part
 PALM_HALF_X, PALM_HALF_Y, PALM_Z = 0.020, 0.057, (-0.110, -0.018)  # inner knuckles and the base's neck behind the pads
 BASE_HALF, BASE_Z = 0.038, (-0.150, -0.110)  # the gripper base's round body
 WRIST_HALF, WRIST_Z = 0.045, (-0.300, -0.150)  # the arm's wrist behind the gripper base
-CONTACT_HALF_X = PAD_HALF_WIDTH - 0.002  # a contact this far off the pad's centre line still lies on the pad
-CONTACT_HALF_Z = 0.006  # [m] along the approach: on the pad whatever the opening
+CONTACT_HALF_X = PAD_HALF_WIDTH - PAD_EDGE  # a contact this far off the pad's centre line still lies on the pad
 APPROACH_OPEN_MARGIN = 0.025  # the planner opens to width + this before closing (PlannerConfig.grasp_open_margin)
 MAX_GRASP_WIDTH = GRIPPER_MAX_OPENING - 0.010  # leave the pads 5 mm a side to open past the part
 MIN_GRASP_WIDTH = 0.004  # the executor calls a grasp missed below 2 mm of pad gap
@@ -35,14 +51,53 @@ def open_width(width: float) -> float:
     return min(width + APPROACH_OPEN_MARGIN, GRIPPER_MAX_OPENING)
 
 
-def envelope_boxes(width: float) -> list[tuple[np.ndarray, np.ndarray]]:
+def pad_centre_z(width: float) -> float:
+    """Where the pads' centre sits along the TCP's approach axis [m] at a pad gap of ``width`` [m]."""
+    return float(np.interp(float(width), _OPENING_GAP[::-1], _OPENING_PAD_Z[::-1]))
+
+
+def contact_band(width: float, widest: float | None = None) -> tuple[float, float]:
+    """The span (z0, z1) [m] along the approach in which a contact lies on both pads, :data:`PAD_EDGE` inside their
+    ends, at every pad gap from ``width`` to ``widest`` (default ``width``)."""
+    w1 = width if widest is None else widest
+    gaps = np.r_[width, w1, _OPENING_GAP[(_OPENING_GAP > width) & (_OPENING_GAP < w1)]]
+    centres = np.interp(gaps, _OPENING_GAP[::-1], _OPENING_PAD_Z[::-1])
+    return float(centres.max()) - PAD_HALF_LENGTH + PAD_EDGE, float(centres.min()) + PAD_HALF_LENGTH - PAD_EDGE
+
+
+def finger_reach(width: float) -> float:
+    """How far ahead of the TCP [m] the fingertips reach at a pad gap of ``width`` [m] or any wider one: the
+    gripper opens wider on its way in and closes to ``width``, and the pads reach furthest near a 10 mm gap."""
+    wider = _OPENING_PAD_Z[_OPENING_GAP > width]
+    return max(pad_centre_z(width), float(wider.max()) if len(wider) else -np.inf) + PAD_HALF_LENGTH
+
+
+def opening_bands(max_shift: float = 0.003) -> list[tuple[float, float]]:
+    """Ranges of pad gap [MIN_GRASP_WIDTH, MAX_GRASP_WIDTH] split so that within each the pads' centre moves at
+    most ``max_shift`` [m] along the approach: grasp searches take one :func:`contact_band` per range."""
+    grid = np.linspace(MIN_GRASP_WIDTH, MAX_GRASP_WIDTH, 200)
+    z = np.interp(grid, _OPENING_GAP[::-1], _OPENING_PAD_Z[::-1])
+    bands, start = [], 0
+    for i in range(1, len(grid)):
+        if z[start : i + 1].max() - z[start : i + 1].min() > max_shift:
+            bands.append((float(grid[start]), float(grid[i - 1])))
+            start = i - 1
+    bands.append((float(grid[start]), float(grid[-1])))
+    return bands
+
+
+def envelope_boxes(width: float, reach: float | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Axis-aligned boxes (lo, hi) in the TCP frame that the gripper may fill while it opens from ``width`` [m]
-    to fully open: both fingers, the palm and the wrist. A part held at ``width`` lies between the fingers."""
+    to fully open: both fingertips and fingers, the palm and the wrist. A part held at ``width`` lies between the
+    fingers. ``reach``: the fingertips' far end (default :func:`finger_reach` of ``width``)."""
     half = 0.5 * width
-    fx, (z0, z1) = FINGER_HALF_X, FINGER_Z
+    tip = finger_reach(width) if reach is None else reach
+    fx, tx, z0 = FINGER_HALF_X, TIP_HALF_X, FINGER_Z0
     return [
-        (np.array([-fx, half, z0]), np.array([fx, FINGER_OUTER_Y, z1])),  # +y finger
-        (np.array([-fx, -FINGER_OUTER_Y, z0]), np.array([fx, -half, z1])),  # -y finger
+        (np.array([-tx, half, TIP_Z0]), np.array([tx, FINGER_OUTER_Y, tip])),  # +y fingertip
+        (np.array([-tx, -FINGER_OUTER_Y, TIP_Z0]), np.array([tx, -half, tip])),  # -y fingertip
+        (np.array([-fx, half, z0]), np.array([fx, FINGER_OUTER_Y, TIP_Z0])),  # +y finger
+        (np.array([-fx, -FINGER_OUTER_Y, z0]), np.array([fx, -half, TIP_Z0])),  # -y finger
         (np.array([-PALM_HALF_X, -PALM_HALF_Y, PALM_Z[0]]), np.array([PALM_HALF_X, PALM_HALF_Y, PALM_Z[1]])),
         (np.array([-BASE_HALF, -BASE_HALF, BASE_Z[0]]), np.array([BASE_HALF, BASE_HALF, BASE_Z[1]])),
         (np.array([-WRIST_HALF, -WRIST_HALF, WRIST_Z[0]]), np.array([WRIST_HALF, WRIST_HALF, WRIST_Z[1]])),
@@ -59,9 +114,10 @@ def points_in_envelope(points_tcp: np.ndarray, width: float, margin: float = 0.0
     return hit
 
 
-def envelope_corners(width: float) -> np.ndarray:
-    """The corners (40,3) of :func:`envelope_boxes`, TCP frame: their lowest point bounds the gripper's reach."""
+def envelope_corners(width: float, reach: float | None = None) -> np.ndarray:
+    """The corners (56,3) of :func:`envelope_boxes`, TCP frame: their lowest point bounds the gripper's reach. The
+    first 32 are the fingertips' and fingers' (8 per box: +y tip, -y tip, +y finger, -y finger)."""
     out = []
-    for lo, hi in envelope_boxes(width):
+    for lo, hi in envelope_boxes(width, reach):
         out += [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
     return np.array(out)

@@ -53,7 +53,7 @@ from .surface import sample_surface
 from .symmetry import DetectedSymmetry, detect_symmetry, given_symmetry, symmetry_about
 from .units import check_pair_extent, unit_scale
 
-DERIVATION_VERSION = 3  # bump when a derivation changes: cached pairs of an older version are derived again
+DERIVATION_VERSION = 4  # bump when a derivation changes: cached pairs of an older version are derived again
 MAX_OVERLAP = 1e-7  # [m^3] assembled parts may overlap this much (as check_pair allows), no more
 FIT_TOLERANCE = 0.0003  # [m] collision pieces may reach this far into the partner's surface
 SWEEP = (0.0, 0.01, 0.02, 0.04, 0.07)  # [m] A drawn back along its withdrawal while the gripper must clear B
@@ -207,7 +207,10 @@ def derive_pair(folder: Path) -> LoadedPair:
     planes = [Plane(withdrawal.copy(), 0.0)]  # the table (z >= 0) beside B, or the wall (y >= 0) behind it
     friction = {k: parts_cfg[k].friction if parts_cfg[k].friction is not None else DEFAULT_FRICTION for k in "ab"}
     try:
-        start = choose_start(canon["a"], com["a"], syms["a"], friction["a"], obstacles, planes, force_stand=cfg.start == "stand")
+        # the loads A meets in the hand: the insertion's push and gravity (canonical z is up at the place for both mounts)
+        loads = [-withdrawal, np.array([0.0, 0.0, -1.0])]
+        start = choose_start(canon["a"], com["a"], syms["a"], friction["a"], obstacles, planes, force_stand=cfg.start == "stand",
+                             loads=loads)
     except ConfigError as exc:
         raise ConfigError(f"{where}: {exc}") from None
     if cfg.start == "table" and any(r.stand is not None for r in start.rest_poses):
