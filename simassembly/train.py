@@ -27,6 +27,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -236,30 +237,45 @@ def check_points(data: dict[str, np.ndarray], path: Path, n_points: int) -> None
                               f"--points {n_points} (or more)")
 
 
-def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
+def train(cfg: TrainConfig, data_dir: Path | Sequence[Path], out_dir: Path) -> dict:
+    """Train ``cfg`` on every task's ``<task>_train.npz`` in each folder of ``data_dir`` (one folder, or several:
+    e.g. the exact render's clouds and a noisy sensor's, mixed) and write the checkpoint and card to ``out_dir``."""
+    data_dirs = [Path(data_dir)] if isinstance(data_dir, str | Path) else [Path(d) for d in data_dir]
+    if not data_dirs:
+        raise ConfigError("--data: no dataset folder given")
+    if len(set(data_dirs)) < len(data_dirs):
+        raise ConfigError(f"--data {' '.join(map(str, data_dirs))}: a folder is named twice; its samples would count double")
     paths = output_paths(out_dir, cfg.name)  # before any data is read: a bad --out fails fast
-    datas = []
-    for t in cfg.tasks:
+    datas, data_tasks = [], []
+    for t in cfg.tasks:  # every file found before any is read
         get_task(t)
-        p = dataset_path(data_dir, t, "train")
-        if not p.exists():
-            raise SimAssemblyError(f"no dataset {p}; build it with: python -m simassembly.dataset --task {t}")
-        d = load_dataset(p)
-        if not check_digest(d, get_task(t), p):
-            print(f"warning: {p} predates shape digests; it cannot be checked against the current shapes", file=sys.stderr)
-        check_points(d, p, cfg.model.n_points)
-        datas.append(d)
+        for folder in data_dirs:
+            p = dataset_path(folder, t, "train")
+            if not p.exists():
+                raise SimAssemblyError(f"no dataset {p}; build it with: python -m simassembly.dataset --task {t} --out {folder}")
+    for t in cfg.tasks:
+        for folder in data_dirs:
+            p = dataset_path(folder, t, "train")
+            d = load_dataset(p)
+            if not check_digest(d, get_task(t), p):
+                print(f"warning: {p} predates shape digests; it cannot be checked against the current shapes", file=sys.stderr)
+            check_points(d, p, cfg.model.n_points)
+            datas.append(d)
+            data_tasks.append(t)
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    # hold out the last shapes of each task: every sample of them (full and camera, every scan of the shape)
+    # hold out the last shapes of each task (in the order its datasets first give them): every sample of them in
+    # every folder (full and camera, every scan of the shape), so no held-out shape is trained on in any dataset
+    held: dict[str, set[int]] = {}
+    for t in cfg.tasks:
+        shapes = list(dict.fromkeys(int(x) for d, dt in zip(datas, data_tasks, strict=True) if dt == t for x in d["shape_seed"]))
+        held[t] = set(shapes[len(shapes) - max(1, int(round(cfg.val_frac * len(shapes)))):])
     train_idx, val_idx, offset = [], [], 0
     full = PairSamples(datas)
-    for d in datas:
+    for d, t in zip(datas, data_tasks, strict=True):
         n = len(d["shape_seed"])
-        shapes = list(dict.fromkeys(int(x) for x in d["shape_seed"]))
-        held = set(shapes[len(shapes) - max(1, int(round(cfg.val_frac * len(shapes)))):])
-        is_val = np.array([int(x) in held for x in d["shape_seed"]])
-        for kind_off in (0, n):  # full block then camera block of this task
+        is_val = np.array([int(x) in held[t] for x in d["shape_seed"]])
+        for kind_off in (0, n):  # full block then camera block of this dataset
             base = offset + kind_off
             train_idx.extend((base + np.flatnonzero(~is_val)).tolist())
             val_idx.extend((base + np.flatnonzero(is_val)).tolist())
@@ -342,24 +358,27 @@ def train(cfg: TrainConfig, data_dir: Path, out_dir: Path) -> dict:
     bar.close()
     val = evaluate(net, val_set, cfg.model, np.random.default_rng(123))
     layouts = {}
-    for t, d in zip(cfg.tasks, datas, strict=True):
-        layouts[t] = {o: [int(x) for x in AxisInfo.from_symmetry(symmetry_from_arrays(d[f"sym_axis_{o}"][0], d[f"sym_disc_{o}"][0]))]
-                      for o in ("a", "b")}
+    for t, d in zip(data_tasks, datas, strict=True):  # a task's first dataset (its folders share the shapes' symmetries)
+        layouts.setdefault(t, {o: [int(x) for x in AxisInfo.from_symmetry(symmetry_from_arrays(d[f"sym_axis_{o}"][0], d[f"sym_disc_{o}"][0]))]
+                               for o in ("a", "b")})
+    of_task = lambda t: [d for d, dt in zip(datas, data_tasks, strict=True) if dt == t]  # noqa: E731
     info = {"steps": step, "train_minutes": elapsed / 60, "prior_minutes": prior_minutes, "prior_steps": int(prior_steps),
             "init": cfg.init, "n_train_samples": train_set.n, "n_val_samples": val_set.n,
             "val": val, "history": history[-20:], "tasks": list(cfg.tasks), "layouts": layouts,
-            # how each task's camera clouds were scanned (a dataset from before sensor models was ideal)
-            "camera_sensor": {t: str(d["sensor"]) if "sensor" in d else "ideal" for t, d in zip(cfg.tasks, datas, strict=True)},
-            "scans_per_shape": {t: int(d["scans_per_shape"]) if "scans_per_shape" in d else 1
-                                for t, d in zip(cfg.tasks, datas, strict=True)},
-            "data_dir": str(data_dir)}
+            # how each task's camera clouds were scanned (a dataset from before sensor models was ideal), " + " between
+            # the folders of a mix; the scans per shape summed over them
+            "camera_sensor": {t: " + ".join(str(d["sensor"]) if "sensor" in d else "ideal" for d in of_task(t)) for t in cfg.tasks},
+            "scans_per_shape": {t: sum(int(d["scans_per_shape"]) if "scans_per_shape" in d else 1 for d in of_task(t))
+                                for t in cfg.tasks},
+            "data_dir": str(data_dirs[0]) if len(data_dirs) == 1 else [str(d) for d in data_dirs]}
     save_policy(paths["policy"], net, cfg, info)
     write_model_card(paths["card"], cfg, info, sum(p.numel() for p in net.parameters()), out_dir=Path(out_dir))
     return info
 
 
-def train_command(cfg: TrainConfig, out_dir: Path | None = None, data_dir: Path | None = None) -> str:
-    """The ``python -m simassembly.train`` command line that trains ``cfg`` (``data_dir``: its ``--data``)."""
+def train_command(cfg: TrainConfig, out_dir: Path | None = None, data_dir: Path | Sequence[Path] | None = None) -> str:
+    """The ``python -m simassembly.train`` command line that trains ``cfg`` (``data_dir``: its ``--data``, one
+    folder or several)."""
     m = cfg.model
     parts = ["python -m simassembly.train", f"--task {','.join(cfg.tasks)}", f"--name {cfg.name}"]
     if cfg.arch != "twostep":
@@ -380,8 +399,9 @@ def train_command(cfg: TrainConfig, out_dir: Path | None = None, data_dir: Path 
     if cfg.lr != 1e-3:
         parts.append(f"--lr {cfg.lr:g}")
     parts += [f"--minutes {cfg.minutes:g}", f"--threads {cfg.threads}"]
-    if data_dir is not None and Path(data_dir) != DEFAULT_DIR:
-        parts.append(f"--data {data_dir}")
+    folders = [] if data_dir is None else [Path(data_dir)] if isinstance(data_dir, str | Path) else [Path(d) for d in data_dir]
+    if folders != [DEFAULT_DIR]:
+        parts += [f"--data {d}" for d in folders]
     if out_dir is not None:
         parts.append(f"--out {out_dir}")
     return " ".join(parts)
@@ -406,6 +426,12 @@ cloud; {n_params:,} parameters; weights stored as float16. Rotation head: one ve
 axis, the second axis from the top eigenvector of a per-point second moment (discrete symmetry) or
 Gram-Schmidt (continuous/none); the symmetry layout is category-level and stored in the checkpoint;
 Branch A scales each of A's vector channels by one invariant scalar of B."""
+
+
+def _data_text(info: dict) -> str:
+    folders = info.get("data_dir") or str(DEFAULT_DIR)
+    folders = [folders] if isinstance(folders, str) else list(folders)
+    return " + ".join(f"`{Path(f).name}/<task>_train.npz`" for f in folders)
 
 
 def _scans_text(info: dict) -> str:
@@ -439,7 +465,7 @@ def write_model_card(path: Path, cfg: TrainConfig, info: dict, n_params: int, ou
 Trained by `{train_command(cfg, out_dir or path.parent, info.get("data_dir"))}`.
 
 - Network: {_network_description(cfg, n_params)}
-- Tasks: {', '.join(cfg.tasks)}; data `data/<task>_train.npz` from `python -m simassembly.dataset`
+- Tasks: {', '.join(cfg.tasks)}; data {_data_text(info)} from `python -m simassembly.dataset`
   (train shape seeds only; each shape {_scans_text(info)} as full surface clouds at a random pose and as camera
   clouds from a trial scene). {info['n_train_samples']} training samples, {info['n_val_samples']} held out
   (the last {cfg.val_frac:.0%} of the train shapes).
@@ -486,7 +512,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--batch", type=int, default=8)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--data", type=Path, default=DEFAULT_DIR)
+    p.add_argument("--data", type=Path, action="append", default=None,
+                   help=f"a folder of datasets; repeat it to train on a mix (e.g. exact and noisy clouds) [{DEFAULT_DIR}]")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     p.add_argument("--arch", default="twostep", choices=("twostep", "se3assembly"),
                    help="network: the 2BY2 two-step network or the SE(3)-Assembly baseline [twostep]")
@@ -507,7 +534,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = TrainConfig(tasks=tasks, name=a.name or "_".join(tasks), minutes=a.minutes, max_steps=a.max_steps,
                           batch=a.batch, lr=a.lr, threads=a.threads, steps=a.steps, init=a.init,
                           model=model)
-        info = train(cfg, a.data, a.out)
+        info = train(cfg, a.data or [DEFAULT_DIR], a.out)
     except SimAssemblyError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -106,7 +106,8 @@ def test_symmetry_align_matches_error(rng):
 def test_relative_pose_error():
     sym = Symmetry.from_annotation({"rotation": {"z": 0}})
     Tb = make_pose(rot_z(0.7), [0.5, -0.2, 0.0])
-    assert relative_pose_error(Tb, Tb, sym) == (0.0, 0.0)
+    t0, r0 = relative_pose_error(Tb, Tb, sym)
+    assert abs(t0) < 1e-12 and abs(r0) < 1e-7  # zero up to rounding (arccos near 1)
     Ta = Tb @ make_pose(rot_x(math.radians(15)), [0.02, 0, 0])
     t, r = relative_pose_error(Ta, Tb, sym)
     assert abs(t - 0.02) < 1e-12 and abs(math.degrees(r) - 15) < 1e-9

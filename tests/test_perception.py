@@ -186,8 +186,10 @@ def test_a_noisy_sensor_gets_the_whole_image():
     before = scanner.renderer.hidden
     scanner.scan_visible(np.random.default_rng(0))
     assert scanner.renderer.hidden == before
-    Scanner(scene).scan_visible(np.random.default_rng(0))
-    assert scanner.renderer.hidden > before  # the same renderer skips geoms for the ideal sensor
+    ideal = Scanner(scene)  # 320x240: another renderer than the realistic camera's 640x480
+    ideal_before = ideal.renderer.hidden
+    ideal.scan_visible(np.random.default_rng(0))
+    assert ideal.renderer.hidden > ideal_before  # the ideal sensor's scan skips geoms
 
 
 _BOXES_XML = """

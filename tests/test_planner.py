@@ -19,6 +19,8 @@ from simassembly.tasks import get_task
 TASKS = ["cup", "bread", "plug"]
 FLIP = make_pose(rot_z(math.pi))  # the parallel jaw's 180-degree turn about the approach axis
 DOWN = np.array([0.0, 0.0, -1.0])
+# the planner's own geometry on the estimates as given (the placement prior has tests/test_placement_prior.py)
+RAW = PlannerConfig(placement_prior=False)
 
 
 @functools.cache
@@ -31,7 +33,7 @@ def _setup(task: str):
 @functools.cache
 def _plan(task: str):
     setup, Ta, Tb, q = _setup(task)
-    return plan_assembly(setup.task, setup.pair, Ta, Tb, q)
+    return plan_assembly(setup.task, setup.pair, Ta, Tb, q, RAW)
 
 
 def _is_rigid(T: np.ndarray) -> bool:
@@ -123,12 +125,25 @@ def test_tilted_a_estimate_keeps_the_pick_from_above(task):
     setup, Ta, Tb, q = _setup(task)
     tilted = Ta.copy()
     tilted[:3, :3] = rot_x(math.radians(40)) @ Ta[:3, :3]
-    plan = plan_assembly(setup.task, setup.pair, tilted, Tb, q)
+    plan = plan_assembly(setup.task, setup.pair, tilted, Tb, q, RAW)
     down = plan.T_world_tcp_grasp[:3, 2] @ DOWN
     assert PlannerConfig().min_down_cos <= down < math.cos(math.radians(30))
     with pytest.raises(PlanningError) as e:
-        plan_assembly(setup.task, setup.pair, tilted, Tb, q, PlannerConfig(min_down_cos=math.cos(math.radians(30))))
+        plan_assembly(setup.task, setup.pair, tilted, Tb, q, PlannerConfig(min_down_cos=math.cos(math.radians(30)), placement_prior=False))
     assert e.value.reason == "unreachable"
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_the_placement_prior_takes_a_tilt_out_of_the_pick(task):
+    """The same 40 deg tilt with the prior on (the default): A is known to lie on a rest pose, so the pick is the
+    one the untilted estimate gets."""
+    setup, Ta, Tb, q = _setup(task)
+    tilted = Ta.copy()
+    tilted[:3, :3] = rot_x(math.radians(40)) @ Ta[:3, :3]
+    c = setup.scene.center_a_local
+    tilted[:3, 3] = Ta[:3, :3] @ c + Ta[:3, 3] - tilted[:3, :3] @ c  # turned about A's centre
+    plan = plan_assembly(setup.task, setup.pair, tilted, Tb, q)
+    assert plan.T_world_tcp_grasp[:3, 2] @ DOWN > math.cos(math.radians(12))
 
 
 @pytest.mark.parametrize("task", TASKS)
@@ -137,7 +152,7 @@ def test_a_tilted_80_deg_has_no_grasp_from_above(task):
     tilted = Ta.copy()
     tilted[:3, :3] = rot_x(math.radians(80)) @ Ta[:3, :3]
     with pytest.raises(PlanningError) as e:
-        plan_assembly(setup.task, setup.pair, tilted, Tb, q)
+        plan_assembly(setup.task, setup.pair, tilted, Tb, q, RAW)
     assert e.value.reason == "unreachable"
 
 
@@ -150,7 +165,7 @@ def test_poses_3_m_away_are_unreachable(task, moved):
     far = make_pose(translation=[3.0, 0.0, 0.0])
     Ta, Tb = (far @ Ta, Tb) if moved == "a" else (Ta, far @ Tb)
     with pytest.raises(PlanningError) as e:  # every candidate is out of reach: the first four are enough to try
-        plan_assembly(setup.task, setup.pair, Ta, Tb, q, PlannerConfig(max_candidates=4))
+        plan_assembly(setup.task, setup.pair, Ta, Tb, q, PlannerConfig(max_candidates=4, placement_prior=False))
     assert e.value.reason == "unreachable"
 
 
@@ -163,7 +178,7 @@ def test_grasp_moves_with_a_shifted_a_estimate(task, delta):
     setup, Ta, Tb, q = _setup(task)
     plan = _plan(task)
     shift = make_pose(translation=delta)
-    moved = plan_assembly(setup.task, setup.pair, shift @ Ta, Tb, q)
+    moved = plan_assembly(setup.task, setup.pair, shift @ Ta, Tb, q, RAW)
     np.testing.assert_allclose(moved.T_a_tcp, plan.T_a_tcp, atol=1e-9)
     np.testing.assert_allclose(moved.T_world_tcp_grasp, shift @ plan.T_world_tcp_grasp, atol=1e-9)
     np.testing.assert_allclose(moved.T_world_tcp_place, plan.T_world_tcp_place, atol=1e-9)
@@ -176,7 +191,7 @@ def test_place_moves_with_a_shifted_b_estimate(task):
     setup, Ta, Tb, q = _setup(task)
     plan = _plan(task)
     shift = make_pose(translation=[0.0, 0.03, 0.02] if setup.task.mount == "wall" else [0.03, -0.02, 0.0])
-    moved = plan_assembly(setup.task, setup.pair, Ta, shift @ Tb, q)
+    moved = plan_assembly(setup.task, setup.pair, Ta, shift @ Tb, q, RAW)
     np.testing.assert_allclose(moved.T_a_tcp, plan.T_a_tcp, atol=1e-9)
     np.testing.assert_allclose(moved.T_world_tcp_grasp, plan.T_world_tcp_grasp, atol=1e-9)
     np.testing.assert_allclose(moved.T_world_tcp_place, shift @ plan.T_world_tcp_place, atol=1e-9)

@@ -184,7 +184,7 @@ def test_resume_refuses_realistic_trials_of_an_older_pipeline_and_keeps_ideal_on
     old = json.loads(path.read_text())
     del old["perception"]  # written before the version was recorded: version 1, no extrinsic refinement
     path.write_text(json.dumps(old))
-    with pytest.raises(ConfigError, match="perception 'v1'.*'v2'"):
+    with pytest.raises(ConfigError, match=f"perception 'v1'.*'v{PERCEPTION_VERSION}'"):
         load_results(path, realistic, None)
     write_json_atomic(path, summarize(ideal, []))
     old = json.loads(path.read_text())

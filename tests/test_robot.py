@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from simassembly import geometry as geo
+from simassembly import hardware
 from simassembly.errors import SimAssemblyError
 from simassembly.sim import robot
 
@@ -253,7 +254,7 @@ def test_flange_fk_matches_dh():
 
 def test_opening_table_matches_kinematics():
     model, data, ids = build_scene(box=False)
-    for q, gap in zip(robot._OPENING_TABLE_Q, robot._OPENING_TABLE_GAP, strict=True):
+    for q, gap in zip(hardware.OPENING_TABLE_JOINT, hardware.OPENING_TABLE_GAP, strict=True):
         ids.set_gripper_qpos(data, q)
         mujoco.mj_kinematics(model, data)
         assert ids.pad_gap(model, data) == pytest.approx(gap, abs=2e-6)

@@ -285,6 +285,10 @@ def test_randomised_sensor_scales_within_the_range_and_is_seeded():
     (dict(depth_step_m=True), "depth_step_m"),
     (dict(extrinsic_rotation_rad=float("inf")), "extrinsic_rotation_rad"),
     (dict(depth_filter="strict"), "depth_filter"),
+    (dict(resolution_scale=0), "resolution_scale"),
+    (dict(resolution_scale=1.5), "resolution_scale"),
+    (dict(resolution_scale=5), "resolution_scale"),
+    (dict(resolution_scale=True), "resolution_scale"),
 ])
 def test_validation_errors_name_the_bad_field(fields, named):
     with pytest.raises(ConfigError, match=f"SensorModel.{named}".replace("+", r"\+")):
@@ -384,6 +388,42 @@ def test_realistic_scan_is_seeded_and_the_filter_keeps_points_near_the_surface()
     assert d_flt.max() < 0.5 * d_raw.max()  # flying pixels gone
     assert np.percentile(d_flt, 95) < np.percentile(d_raw, 95)
     assert np.median(d_flt) < 1.5e-3 and np.percentile(d_flt, 95) < 5e-3  # [m] 1.45 mm axial noise at 1 m
+
+
+def test_real_presets_render_at_their_cameras_resolution():
+    """A real preset's pixel-level effects act on pixels near its camera's own (2.2 mrad at 640x480, against
+    1.0-2.4 mrad for the modelled cameras), not the 4.3 mrad of the 320x240 scan; the ideal sensor keeps 320x240."""
+    model = _scene("plug").scene.model
+    assert perception.render_size(CameraConfig(), model) == (320, 240)
+    assert perception.render_size(CameraConfig(sensor=get_sensor("realistic", 0.0)), model) == (320, 240)  # k=0: ideal
+    for name in ("realistic", "harsh", "kinect_v1"):
+        for sensor in (get_sensor(name), get_sensor(name, 0.5), get_sensor(name).randomised(np.random.default_rng(0), 0, 2)):
+            assert sensor.resolution_scale == 2
+            assert perception.render_size(CameraConfig(sensor=sensor), model) == (640, 480)
+    with pytest.raises(ConfigError, match=r"render size 1280x960 px \(CameraConfig 640x480 x the sensor's resolution_scale 2\) "
+                                          r"exceeds the scene's offscreen buffer 640x480"):
+        perception.render_size(CameraConfig(width=640, height=480, sensor=REALISTIC), model)
+
+
+def test_a_plugs_pins_survive_the_realistic_camera():
+    """The plug's pins (2 mm thick, 17 mm above the table) are its only front/back cue; with pixels of the scan's
+    4.3 mrad the edge effects erased them, at the camera's resolution a share of them stays."""
+    setup = _scene("plug")
+    scene, pair = setup.scene, setup.pair
+    tip_y = float(pair.a.mesh.vertices[:, 1].min())  # the pins point along -y from the body's front face [m]
+    body_front_y = tip_y + pair.params["pin_length"]
+    T_a_world = np.linalg.inv(scene.pose_a())
+
+    def pin_points(sensor: SensorModel) -> tuple[int, int]:
+        raw_a, _ = perception.Scanner(scene, CameraConfig(sensor=sensor)).raw_clouds(np.random.default_rng(0))
+        local_y = raw_a @ T_a_world[1, :3] + T_a_world[1, 3]
+        return int(np.sum(local_y < body_front_y - 0.002)), len(raw_a)
+
+    coarse, n_coarse = pin_points(replace(REALISTIC, resolution_scale=1))
+    fine, n_fine = pin_points(REALISTIC)
+    exact, n_exact = pin_points(IDEAL)
+    assert exact >= 3  # the exact render sees the pins
+    assert fine / n_fine > 0.4 * exact / n_exact and fine > 3 * max(coarse, 1), (coarse, fine, exact)
 
 
 # ----------------------------------------------------------------------------- choosing a sensor: run, resume, dataset

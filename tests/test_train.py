@@ -219,3 +219,44 @@ def test_dataset_cli_rejects_zero_scans_with_exit_2(tmp_path, capsys):
 
     assert dataset_main(["--task", "bread", "--scans", "0", "--out", str(tmp_path)]) == 2
     assert "--scans 0" in capsys.readouterr().err and not list(tmp_path.iterdir())
+
+
+def test_several_data_folders_mix_and_hold_out_the_same_shapes_in_each(data_dir, tmp_path, capsys):
+    """--data twice: the exact render's clouds and a noisy sensor's in one training set. A held-out shape is held
+    out in every folder (the folders may cover different shapes), and the card names both sensors and folders."""
+    task = get_task("bread")
+    noisy = tmp_path / "noisy"
+    noisy.mkdir()
+    np.savez(dataset_path(noisy, "bread", "train"),
+             **build_dataset(task, "train", 5, n_points=128, progress=False, seed=1, sensor="realistic"))
+    cfg = TrainConfig(tasks=("bread",), name="mix", steps=1, batch=2, threads=1, model=TwoStepConfig.tiny())
+    seen: dict = {}
+    import simassembly.train as tr
+
+    real_subset = tr.PairSamples.subset
+
+    def spy(self, idx):
+        out = real_subset(self, idx)
+        seen.setdefault("subsets", []).append(np.asarray(idx))
+        return out
+
+    tr.PairSamples.subset = spy
+    try:
+        info = train(cfg, [data_dir, noisy], tmp_path / "out")
+    finally:
+        tr.PairSamples.subset = real_subset
+    # 3 exact shapes + 5 noisy ones, full and camera each: the union has 5 shapes, the last (of both folders) held out
+    assert (info["n_train_samples"], info["n_val_samples"]) == (2 * 3 + 2 * 4, 2 * 1)
+    train_idx, val_idx = seen["subsets"][:2]
+    shapes = np.concatenate([np.tile(build_dataset(task, "train", 3, n_points=16, progress=False)["shape_seed"], 2),
+                             np.tile(np.array(task.train_seeds[:5]), 2)])
+    assert set(shapes[val_idx].tolist()) == {task.train_seeds[4]}
+    assert task.train_seeds[4] not in set(shapes[train_idx].tolist())
+    assert info["camera_sensor"] == {"bread": "ideal + realistic"} and info["scans_per_shape"] == {"bread": 2}
+    card = (tmp_path / "out" / "mix.md").read_text()
+    assert f"--data {data_dir} --data {noisy}" in card and "`ideal + realistic`" in card
+    with pytest.raises(ConfigError, match="named twice"):
+        train(cfg, [noisy, noisy], tmp_path / "out2")
+    assert main(["--task", "bread", "--data", str(data_dir), "--data", str(tmp_path / "none"), "--out",
+                 str(tmp_path / "o3"), "--steps", "1"]) == 2
+    assert "no dataset" in capsys.readouterr().err

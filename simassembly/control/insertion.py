@@ -317,7 +317,8 @@ class GuardedInsertion:
             if bad:
                 return _Outcome(bad, "unstable seeking past the seat", q)
             went = 1000 * (float(axis @ tcp()) - a_from)
-            found = f"touched {went:.1f} mm past the seat" if why == "contact" else f"no contact within {1000 * self.seek_depth:.0f} mm past the seat"
+            found = (f"touched {went:.1f} mm past the seat" if why == "contact"
+                     else f"no contact within {1000 * self.seek_depth:.0f} mm past the seat")
             return settle_here(f"{note}; {found}")
 
         if self.radius <= 0:

@@ -32,6 +32,7 @@ from ..geometry import axis_angle_to_matrix, make_pose, rot_z, rotation_angle
 from ..hardware import GRIPPER_MAX_OPENING, PAD_HALF_LENGTH, PAD_HALF_WIDTH
 from ..sim import robot
 from ..tasks import TaskSpec
+from ..tasks.initial_pose import hold_to_placement
 from .ik import IKConfig, IKSolver
 from .insertion import GuardedInsertion, SearchConfig
 from .trajectory import MIN_JERK_PEAK_TO_MEAN, Phase, Segment, Step
@@ -66,6 +67,9 @@ class PlannerConfig:
     min_line_duration: float = 0.4  # [s] shortest Cartesian segment
     seek_finger_margin: float = 0.012  # [m] the fingers' bodies beyond the pads' faces and tips (a seek keeps them off B)
     seek_clearance: float = 0.004  # [m] the fingers stay this far from B's estimated surface at the end of a seek
+    # hold the estimates to the orientations the cell gives the objects (A on its rest pose, B upright or flush on the
+    # wall) before planning: a tilt the support rules out would tilt the grasp or the insertion (tasks/initial_pose.py)
+    placement_prior: bool = True
     ik: IKConfig = IKConfig()  # every IK gain, tolerance and limit
     search: SearchConfig = SearchConfig()  # the guarded insertion, for tasks with a search radius
 
@@ -180,6 +184,8 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
     line at that height, comes down above B, and inserts along B's axis.
     """
     cfg = config or PlannerConfig()
+    if cfg.placement_prior:
+        T_world_a_est, T_world_b_est = hold_to_placement(task, pair, T_world_a_est, T_world_b_est)
     ik = IKSolver(task, cfg.ik)
     down = np.array([0.0, 0.0, -1.0])
     ins_world = T_world_b_est[:3, :3] @ np.asarray(pair.insertion_axis, float)

@@ -18,18 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..hardware import GRIPPER_MAX_OPENING, PAD_HALF_LENGTH, PAD_HALF_WIDTH
+from ..hardware import GRIPPER_MAX_OPENING, OPENING_TABLE_GAP, OPENING_TABLE_PAD_Z, PAD_HALF_LENGTH, PAD_HALF_WIDTH
 
-# pad gap [m] -> the pads' centre along the TCP's z (approach) axis [m], at 17 finger-joint angles from open to
-# closed: the robot model's kinematics (the same table as sim/robot.py's; the tests measure both on the model)
-_OPENING_GAP = np.array([
-    0.086012, 0.081619, 0.077050, 0.072315, 0.067427, 0.062397, 0.057238, 0.051963, 0.046585,
-    0.041118, 0.035575, 0.029970, 0.024317, 0.018631, 0.012925, 0.007214, 0.001511,
-])  # fmt: skip
-_OPENING_PAD_Z = np.array([
-    -0.012180, -0.010350, -0.008640, -0.007040, -0.005560, -0.004210, -0.002980, -0.001890, -0.000930,
-    -0.000100, 0.000590, 0.001140, 0.001540, 0.001810, 0.001930, 0.001920, 0.001750,
-])  # fmt: skip
 FINGER_HALF_X = 0.0135  # outer finger half-width across the closing line (behind the fingertip)
 FINGER_Z0 = -0.100  # the knuckles' far end behind the TCP
 TIP_HALF_X = PAD_HALF_WIDTH + 0.0005  # the fingertip (pad, inner finger) half-width across the closing line
@@ -53,22 +43,22 @@ def open_width(width: float) -> float:
 
 def pad_centre_z(width: float) -> float:
     """Where the pads' centre sits along the TCP's approach axis [m] at a pad gap of ``width`` [m]."""
-    return float(np.interp(float(width), _OPENING_GAP[::-1], _OPENING_PAD_Z[::-1]))
+    return float(np.interp(float(width), OPENING_TABLE_GAP[::-1], OPENING_TABLE_PAD_Z[::-1]))
 
 
 def contact_band(width: float, widest: float | None = None) -> tuple[float, float]:
     """The span (z0, z1) [m] along the approach in which a contact lies on both pads, :data:`PAD_EDGE` inside their
     ends, at every pad gap from ``width`` to ``widest`` (default ``width``)."""
     w1 = width if widest is None else widest
-    gaps = np.r_[width, w1, _OPENING_GAP[(_OPENING_GAP > width) & (_OPENING_GAP < w1)]]
-    centres = np.interp(gaps, _OPENING_GAP[::-1], _OPENING_PAD_Z[::-1])
+    gaps = np.r_[width, w1, OPENING_TABLE_GAP[(OPENING_TABLE_GAP > width) & (OPENING_TABLE_GAP < w1)]]
+    centres = np.interp(gaps, OPENING_TABLE_GAP[::-1], OPENING_TABLE_PAD_Z[::-1])
     return float(centres.max()) - PAD_HALF_LENGTH + PAD_EDGE, float(centres.min()) + PAD_HALF_LENGTH - PAD_EDGE
 
 
 def finger_reach(width: float) -> float:
     """How far ahead of the TCP [m] the fingertips reach at a pad gap of ``width`` [m] or any wider one: the
     gripper opens wider on its way in and closes to ``width``, and the pads reach furthest near a 10 mm gap."""
-    wider = _OPENING_PAD_Z[_OPENING_GAP > width]
+    wider = OPENING_TABLE_PAD_Z[OPENING_TABLE_GAP > width]
     return max(pad_centre_z(width), float(wider.max()) if len(wider) else -np.inf) + PAD_HALF_LENGTH
 
 
@@ -76,7 +66,7 @@ def opening_bands(max_shift: float = 0.003) -> list[tuple[float, float]]:
     """Ranges of pad gap [MIN_GRASP_WIDTH, MAX_GRASP_WIDTH] split so that within each the pads' centre moves at
     most ``max_shift`` [m] along the approach: grasp searches take one :func:`contact_band` per range."""
     grid = np.linspace(MIN_GRASP_WIDTH, MAX_GRASP_WIDTH, 200)
-    z = np.interp(grid, _OPENING_GAP[::-1], _OPENING_PAD_Z[::-1])
+    z = np.interp(grid, OPENING_TABLE_GAP[::-1], OPENING_TABLE_PAD_Z[::-1])
     bands, start = [], 0
     for i in range(1, len(grid)):
         if z[start : i + 1].max() - z[start : i + 1].min() > max_shift:

@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..errors import InfrastructureError, SimAssemblyError
+from ..errors import ConfigError, InfrastructureError, SimAssemblyError
 from ..pointclouds import farthest_point_sample
 from .offscreen import DepthSegmentationRenderer, release_context
 from .registration import RegistrationConfig, refine_camera_pose, workcell_geoms, workcell_surface
@@ -41,8 +41,9 @@ from .sensor import IDEAL, SensorModel, sense
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """Render size [px], points per object, the depth sensor's model (``sensor.py``), outlier filter, and the
-    extrinsic refinement of every camera that is not the ideal sensor's (``registration.py``; ``None``: off)."""
+    """Render size [px] (times the sensor's ``resolution_scale``: :func:`render_size`), points per object, the
+    depth sensor's model (``sensor.py``), outlier filter, and the extrinsic refinement of every camera that is
+    not the ideal sensor's (``registration.py``; ``None``: off)."""
 
     width: int = 320
     height: int = 240
@@ -52,6 +53,20 @@ class CameraConfig:
     outlier_std: float = 2.5
     cameras: tuple[str, ...] = CAMERAS
     registration: RegistrationConfig | None = RegistrationConfig()
+
+
+def render_size(config: CameraConfig, model: mujoco.MjModel) -> tuple[int, int]:
+    """The (width, height) [px] a scan renders at: the config's size times the sensor's ``resolution_scale``
+    (the modelled camera's pixels, ``sensor.py``). Raises :class:`ConfigError` when that does not fit the
+    model's offscreen buffer, naming both sizes."""
+    k = config.sensor.resolution_scale
+    w, h = config.width * k, config.height * k
+    bw, bh = model.vis.global_.offwidth, model.vis.global_.offheight
+    if w > bw or h > bh:
+        raise ConfigError(f"camera render size {w}x{h} px (CameraConfig {config.width}x{config.height} x the sensor's "
+                          f"resolution_scale {k}) exceeds the scene's offscreen buffer {bw}x{bh} px; use a smaller "
+                          "CameraConfig size or resolution_scale")
+    return w, h
 
 
 def camera_intrinsics(model: mujoco.MjModel, cam_id: int, width: int, height: int) -> tuple[float, float, float]:
@@ -127,7 +142,8 @@ class Scanner:
         self.scene = scene
         self.cfg = config or CameraConfig()
         self.cam_ids = [scene.model.camera(name).id for name in self.cfg.cameras]
-        self.renderer = shared_renderer(scene.model, self.cfg.height, self.cfg.width)
+        self.width, self.height = render_size(self.cfg, scene.model)
+        self.renderer = shared_renderer(scene.model, self.height, self.width)
 
     def close(self) -> None:
         """Nothing to free: the renderer stays for the next scan (:func:`release_renderers` frees it)."""
@@ -152,7 +168,7 @@ class Scanner:
                 raise InfrastructureError(f"perception: rendering camera {cam} failed: {type(exc).__name__}: {exc}") from exc
             ids, types = seg[..., 0], seg[..., 1]
             is_geom = types == int(mujoco.mjtObj.mjOBJ_GEOM)
-            f, cx, cy = camera_intrinsics(s.model, cam, cfg.width, cfg.height)
+            f, cx, cy = camera_intrinsics(s.model, cam, self.width, self.height)
             pos, mat = s.data.cam_xpos[cam].copy(), s.data.cam_xmat[cam].reshape(3, 3).copy()
             masks = [is_geom & np.isin(ids, geoms) for geoms in (s.a_geoms, s.b_geoms)]
             # the depth camera's errors and perception's clean-up (sensor.py); the ideal sensor returns its inputs

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..data import robot_xml
 from ..errors import SimAssemblyError
+from ..hardware import GRIPPER_JOINT_CLOSED, OPENING_TABLE_GAP, OPENING_TABLE_JOINT, OPENING_TABLE_PAD_Z
 
 ROBOT_XML: pathlib.Path = robot_xml()
 
@@ -58,22 +59,8 @@ HOME_KEY = "home"
 
 HOME_QPOS: np.ndarray = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])  # [rad]
 GRIPPER_OPEN, GRIPPER_CLOSED = 0.0, 255.0  # ctrl values
-GRIPPER_JOINT_CLOSED = 0.8  # [rad] finger_joint at ctrl 255 (linear map ctrl -> joint target)
 MAX_JOINT_SPEED: np.ndarray = np.full(6, np.pi)  # [rad/s], UR5e datasheet and URDF limits
 
-# finger_joint [rad] -> pad gap [m] (inner faces, nothing between), from the model's kinematics
-# with the mimic joints at their coupled values; tests/test_robot.py regenerates it.
-_OPENING_TABLE_Q = np.linspace(0.0, GRIPPER_JOINT_CLOSED, 17)
-_OPENING_TABLE_GAP = np.array([
-    0.086012, 0.081619, 0.077050, 0.072315, 0.067427, 0.062397, 0.057238, 0.051963, 0.046585,
-    0.041118, 0.035575, 0.029970, 0.024317, 0.018631, 0.012925, 0.007214, 0.001511,
-])  # fmt: skip
-# finger_joint [rad] -> the pads' centre along the TCP's z (approach) axis [m]: the 2F-85's fingers
-# swing on an arc, so opening from a 35 mm grip moves the pads back towards the wrist; same source
-_OPENING_TABLE_PAD_Z = np.array([
-    -0.012180, -0.010350, -0.008640, -0.007040, -0.005560, -0.004210, -0.002980, -0.001890, -0.000930,
-    -0.000100, 0.000590, 0.001140, 0.001540, 0.001810, 0.001930, 0.001920, 0.001750,
-])  # fmt: skip
 _PAD_HALF_THICKNESS = 0.003175  # [m] half of the URDF pad box's 6.35 mm
 
 
@@ -128,7 +115,7 @@ def ctrl_for_opening(width_m: float) -> float:
     if not np.isfinite(width) or width < 0.0:
         raise SimAssemblyError(f"gripper opening must be a finite width >= 0 m, got {width_m!r}")
     # The gap falls monotonically with the joint angle; np.interp wants increasing x.
-    q = np.interp(width, _OPENING_TABLE_GAP[::-1], _OPENING_TABLE_Q[::-1])
+    q = np.interp(width, OPENING_TABLE_GAP[::-1], OPENING_TABLE_JOINT[::-1])
     return float(q / GRIPPER_JOINT_CLOSED * GRIPPER_CLOSED)
 
 
@@ -138,8 +125,8 @@ def pad_depth_for_opening(width_m: float) -> float:
     The difference between two openings is how far the pads slide along a held part as the gripper
     opens; moving the TCP forward by it keeps the pads still (a release that does not drag the part).
     """
-    q = np.interp(float(width_m), _OPENING_TABLE_GAP[::-1], _OPENING_TABLE_Q[::-1])
-    return float(np.interp(q, _OPENING_TABLE_Q, _OPENING_TABLE_PAD_Z))
+    q = np.interp(float(width_m), OPENING_TABLE_GAP[::-1], OPENING_TABLE_JOINT[::-1])
+    return float(np.interp(q, OPENING_TABLE_JOINT, OPENING_TABLE_PAD_Z))
 
 
 def _require_id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:

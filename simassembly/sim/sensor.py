@@ -21,7 +21,11 @@ calibration error. Its components, each a field with its unit:
   itself (``depth_step_m``); **range**: no depth outside [``min_range_m``, ``max_range_m``];
 * **calibration**: each camera's extrinsic pose is believed to be off by a seeded offset, Gaussian
   per axis with ``extrinsic_translation_m`` / ``extrinsic_rotation_rad`` (clipped at 3 σ), so the
-  fused views do not line up perfectly.
+  fused views do not line up perfectly;
+* **resolution**: the camera has ``resolution_scale`` times the pixels of the scan's render size along
+  each axis (``CameraConfig.width`` x ``height``), so the pixel-level effects above (edges, lateral
+  read-out, stereo shadow, the depth filter's windows) act at the modelled camera's pixel pitch and a
+  thin part (a plug's 2 mm pins) is not erased by pixels several times the camera's own.
 
 ``depth_filter`` is what perception does with the measured depth before an object's pixels become
 points (:class:`DepthFilter`). ``scaled(k)`` multiplies every noise magnitude by ``k``
@@ -108,6 +112,11 @@ class DepthFilter:
         return keep
 
 
+#: The largest ``resolution_scale`` a sensor may state; the scan also needs the render to fit the scene's offscreen
+#: buffer (640x480: scale 2 at the default 320x240), which it checks before rendering.
+MAX_RESOLUTION_SCALE = 4
+
+
 @dataclass(frozen=True)
 class SensorModel:
     """A depth camera's errors; lengths [m], angles [rad]. The defaults are the ideal sensor (see the module
@@ -129,6 +138,7 @@ class SensorModel:
     extrinsic_translation_m: float = 0.0  # std per axis of each camera's position error [m]
     extrinsic_rotation_rad: float = 0.0  # std per axis of each camera's orientation error (rotation vector) [rad]
     depth_filter: DepthFilter = field(default_factory=DepthFilter)
+    resolution_scale: int = 1  # the camera's pixels per render pixel along each axis (1..MAX_RESOLUTION_SCALE)
 
     def __post_init__(self) -> None:
         name = "SensorModel"
@@ -158,6 +168,9 @@ class SensorModel:
             raise ConfigError(f"{name}.max_range_m = {hi!r}: must be a number > min_range_m ({self.min_range_m!r}); inf: no limit")
         if not isinstance(self.depth_filter, DepthFilter):
             raise ConfigError(f"{name}.depth_filter = {self.depth_filter!r}: must be a DepthFilter")
+        r = self.resolution_scale
+        if not (_is_int(r) and 1 <= r <= MAX_RESOLUTION_SCALE):
+            raise ConfigError(f"{name}.resolution_scale = {r!r}: must be an integer from 1 to {MAX_RESOLUTION_SCALE}")
 
     # ------------------------------------------------------------------ derived models
     @property
@@ -287,9 +300,9 @@ def sense(sensor: SensorModel, depth: np.ndarray, masks: list[np.ndarray], f: fl
 
 # What a non-ideal sensor's clouds go through, as a version: results, sweeps and cached clouds record it, so
 # clouds of another pipeline are never mixed with today's. 1: the depth filter and the outlier filter; 2: and
-# each camera's extrinsics refined on the workcell (registration.py). The ideal sensor's clouds are the exact
-# render in every version.
-PERCEPTION_VERSION = 2
+# each camera's extrinsics refined on the workcell (registration.py); 3: and the real presets render at twice the
+# scan's size (their resolution_scale). The ideal sensor's clouds are the exact render in every version.
+PERCEPTION_VERSION = 3
 
 
 def perception_tag(sensor: SensorModel, version: int = PERCEPTION_VERSION) -> str:
@@ -399,10 +412,17 @@ _NGUYEN_ANGLE_COEFF = 1e-4  # [m^1.5] (Nguyen et al. 2012, Eq. 3's incidence ter
 
 
 
+#: Render pixels of the real presets per pixel of the 320x240 scan: the scene cameras' 55° vertical field of view
+#: over 480 rows is 2.2 mrad a pixel, against 1.0 (D415 at 1280 px), 2.4 (D435 at 848) and 1.7 (Kinect v1 at 640);
+#: at 320x240 (4.3 mrad) every pixel-level effect would act on pixels 2-4 times the camera's own.
+REAL_CAMERA_RESOLUTION_SCALE = 2
+
+
 def _real_camera(**params: float) -> SensorModel:
-    """A real camera's model: Nguyen et al.'s incidence term and the depth filter above, shared by every preset
-    below, and ``params`` for the rest."""
-    return SensorModel(axial_angle_coeff=_NGUYEN_ANGLE_COEFF, depth_filter=REAL_CAMERA_FILTER, **params)
+    """A real camera's model: Nguyen et al.'s incidence term, the depth filter above and the render at
+    :data:`REAL_CAMERA_RESOLUTION_SCALE`, shared by every preset below, and ``params`` for the rest."""
+    return SensorModel(axial_angle_coeff=_NGUYEN_ANGLE_COEFF, depth_filter=REAL_CAMERA_FILTER,
+                       resolution_scale=REAL_CAMERA_RESOLUTION_SCALE, **params)
 
 
 register_sensor("ideal", IDEAL, "the exact render: no noise, no invalid pixels, exact extrinsics", "none")

@@ -21,6 +21,12 @@ TABLE_TOP_Z = 0.0  # [m]
 MAX_PLACEMENT_TRIES = 200
 
 
+#: B on the wall: canonical +y (out of the wall) -> world -x, a turn of +90 deg about z; the scene then rolls it
+#: about the wall normal (world x). B on the table stands upright (canonical = world axes), turned about world z.
+WALL_MOUNT_ROTATION = rot_z(math.pi / 2)
+_WORLD_X, _WORLD_Z = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+
+
 @dataclass(frozen=True)
 class InitialPose:
     """Sampled start of a trial: where B, A and A's support (table spot or stand) are, world frame."""
@@ -47,8 +53,7 @@ def sample_initial_pose(task: TaskSpec, pair: ObjectPair, rng: np.random.Generat
     ip = task.initial_pose
     for _ in range(MAX_PLACEMENT_TRIES):
         if task.mount == "wall":
-            # canonical +y (out of the wall) -> world -x: turn +90 deg about z, then roll about the wall normal
-            R = rot_x(_uniform(rng, ip.b_roll)) @ rot_z(math.pi / 2)
+            R = rot_x(_uniform(rng, ip.b_roll)) @ WALL_MOUNT_ROTATION
             T_world_b = make_pose(R, [ip.wall_x, _uniform(rng, ip.b_y), _uniform(rng, ip.b_z)])
         else:
             T_world_b = make_pose(rot_z(_uniform(rng, ip.b_yaw)), [_uniform(rng, ip.b_x), _uniform(rng, ip.b_y), TABLE_TOP_Z])
@@ -67,3 +72,52 @@ def sample_initial_pose(task: TaskSpec, pair: ObjectPair, rng: np.random.Generat
         if np.linalg.norm(ca - cb) >= ra + rb + 0.03:
             return InitialPose(T_world_b, T_world_support, T_world_a, rest_index)
     raise ConfigError(f"task {task.name!r}: no non-overlapping initial pose in {MAX_PLACEMENT_TRIES} tries; widen [initial_pose]")
+
+
+# ----------------------------------------------------------------------------- the placement prior
+def nearest_turn(R_est: np.ndarray, bases: list[np.ndarray], axis: np.ndarray) -> np.ndarray:
+    """The rotation ``R_axis(θ) @ M`` nearest to ``R_est`` (3x3) over ``M`` in ``bases`` and every angle θ about the
+    world unit vector ``axis``. For one M the best θ has a closed form: trace(R_est^T R_axis(θ) M) is
+    ``a cos θ + b sin θ + c`` with N = M R_est^T, a = tr N - uᵀNu and b = tr([u]x N), so θ = atan2(b, a); the
+    largest trace is the smallest geodesic angle."""
+    u = np.asarray(axis, dtype=float)
+    K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+    best, best_score = np.eye(3), -np.inf
+    for M in bases:
+        N = M @ R_est.T
+        uNu = float(u @ N @ u)
+        a, b = float(np.trace(N)) - uNu, float(np.trace(K @ N))
+        theta = math.atan2(b, a)
+        score = a * math.cos(theta) + b * math.sin(theta) + uNu
+        if score > best_score:
+            c, s = math.cos(theta), math.sin(theta)
+            best, best_score = (c * np.eye(3) + s * K + (1 - c) * np.outer(u, u)) @ M, score
+    return best
+
+
+def _turned_about_centre(T_est: np.ndarray, R: np.ndarray, centre_local: np.ndarray) -> np.ndarray:
+    """``T_est`` given the rotation ``R``, turned about its own estimated centre (which stays where it was)."""
+    centre_world = T_est[:3, :3] @ centre_local + T_est[:3, 3]
+    return make_pose(R, centre_world - R @ centre_local)
+
+
+def hold_to_placement(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T_world_b_est: np.ndarray,
+                      n_continuous: int = 36) -> tuple[np.ndarray, np.ndarray]:
+    """Pose estimates (4x4, world [m]) held to the orientations the cell gives a trial's objects before it starts
+    (:func:`sample_initial_pose`): A lies on its support in one of its rest poses, turned about the vertical; B stands
+    upright on the table turned about the vertical, or lies flush on the wall turned about the wall's normal.
+
+    Each estimate keeps its centre (the mesh's bounding-box centre) and gets the nearest such orientation, A's and
+    B's symmetries included (``n_continuous`` samples about a continuous axis), so only the tilt that the support
+    rules out is removed; what is left of the error (the turn about the support's normal, the position) is the
+    policy's. A robot knows its table, its wall and its parts' stable poses without looking; docs/design.md,
+    "Control", "Placement prior"."""
+    syms_a = pair.symmetry_a.elements(n_continuous)
+    rest_a = [rp.T_support_a[:3, :3] @ S for rp in pair.rest_poses for S in syms_a]
+    R_a = nearest_turn(T_world_a_est[:3, :3], rest_a, _WORLD_Z)
+    base_b = WALL_MOUNT_ROTATION if task.mount == "wall" else np.eye(3)
+    R_b = nearest_turn(T_world_b_est[:3, :3], [base_b @ S for S in pair.symmetry_b.elements(n_continuous)],
+                       _WORLD_X if task.mount == "wall" else _WORLD_Z)
+    centre = lambda part: np.asarray(part.mesh.bounds.mean(0))  # noqa: E731 - the scene's centre of an object
+    return (_turned_about_centre(T_world_a_est, R_a, centre(pair.a)),
+            _turned_about_centre(T_world_b_est, R_b, centre(pair.b)))

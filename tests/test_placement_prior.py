@@ -1,0 +1,87 @@
+"""The placement prior: pose estimates held to the orientations the cell gives a trial's objects."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from simassembly.geometry import axis_angle_to_matrix, make_pose, relative_pose_error, rotation_angle
+from simassembly.tasks import get_task
+from simassembly.tasks.initial_pose import hold_to_placement, nearest_turn, sample_initial_pose
+
+
+def _turn_about_centre(T: np.ndarray, R_world: np.ndarray, centre_local: np.ndarray) -> np.ndarray:
+    c = T[:3, :3] @ centre_local + T[:3, 3]
+    R = R_world @ T[:3, :3]
+    return make_pose(R, c - R @ centre_local)
+
+
+def _centre(part) -> np.ndarray:
+    return np.asarray(part.mesh.bounds.mean(0))
+
+
+def test_nearest_turn_matches_a_brute_force_search():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        bases = [axis_angle_to_matrix(v / np.linalg.norm(v), rng.uniform(0, math.pi)) for v in rng.normal(size=(3, 3))]
+        R_est = axis_angle_to_matrix(axis, rng.uniform(-math.pi, math.pi)) @ bases[1]
+        R_est = axis_angle_to_matrix(np.cross(axis, [0.3, 0.1, 0.9]) / np.linalg.norm(np.cross(axis, [0.3, 0.1, 0.9])), 0.2) @ R_est
+        got = nearest_turn(R_est, bases, axis)
+        grid = [axis_angle_to_matrix(axis, t) @ M for t in np.linspace(-math.pi, math.pi, 3601) for M in bases]
+        best = min(rotation_angle(R_est.T @ R) for R in grid)
+        assert rotation_angle(R_est.T @ got) <= best + 1e-6
+        # the answer is one of the family: a turn about the axis of one base
+        assert min(rotation_angle(axis_angle_to_matrix(axis, t) @ M @ got.T) for t in np.linspace(-math.pi, math.pi, 7201)
+                   for M in bases) < 1e-3
+
+
+@pytest.mark.parametrize("task_name", ["cup", "flower", "bread", "plug", "bottle"])
+def test_true_start_poses_are_kept_and_a_tilt_is_removed(task_name):
+    task = get_task(task_name)
+    for seed in range(3):
+        pair = task.make_pair(task.test_seeds[seed])
+        start = sample_initial_pose(task, pair, np.random.default_rng(seed))
+        Ta, Tb = hold_to_placement(task, pair, start.T_world_a, start.T_world_b)
+        for T, T0, part in ((Ta, start.T_world_a, pair.a), (Tb, start.T_world_b, pair.b)):
+            sym = pair.symmetry_a if part is pair.a else pair.symmetry_b
+            t_err, r_err = relative_pose_error(T, T0, sym, _centre(part))
+            assert t_err < 1e-9 and r_err < 1e-6  # the truth is a fixed point
+        # a 12° tilt about a horizontal axis through each centre is taken out; a turn about the support's normal is not
+        normal_b = np.array([1.0, 0.0, 0.0]) if task.mount == "wall" else np.array([0.0, 0.0, 1.0])
+        tilt_axis_b = np.array([0.0, 0.6, 0.8]) if task.mount == "wall" else np.array([0.6, 0.8, 0.0])
+        tilt, spin = math.radians(12), math.radians(7)
+        Ta_est = _turn_about_centre(start.T_world_a, axis_angle_to_matrix(np.array([0.6, 0.8, 0.0]), tilt)
+                                    @ axis_angle_to_matrix(np.array([0.0, 0.0, 1.0]), spin), _centre(pair.a))
+        Tb_est = _turn_about_centre(start.T_world_b, axis_angle_to_matrix(tilt_axis_b, tilt)
+                                    @ axis_angle_to_matrix(normal_b, spin), _centre(pair.b))
+        Ta, Tb = hold_to_placement(task, pair, Ta_est, Tb_est)
+        for T, T_est, T0, part, sym in ((Ta, Ta_est, start.T_world_a, pair.a, pair.symmetry_a),
+                                        (Tb, Tb_est, start.T_world_b, pair.b, pair.symmetry_b)):
+            c = _centre(part)
+            assert np.allclose(T[:3, :3] @ c + T[:3, 3], T_est[:3, :3] @ c + T_est[:3, 3], atol=1e-12)  # centre kept
+            r_before = relative_pose_error(T_est, T0, sym, c)[1]
+            r_after = relative_pose_error(T, T0, sym, c)[1]
+            if sym.continuous_axis is None:
+                assert r_before > tilt  # (an axis of symmetry may absorb some of the tilt)
+            # what stays is at most the 7° turn about the support's normal (less where a symmetry absorbs it)
+            assert r_after < min(r_before + 1e-9, spin + math.radians(0.6)), (task_name, part.name, math.degrees(r_after))
+
+
+def test_the_planner_plans_with_the_held_estimates(monkeypatch):
+    import simassembly.control.planner as planner
+
+    task = get_task("plug")
+    pair = task.make_pair(task.test_seeds[0])
+    start = sample_initial_pose(task, pair, np.random.default_rng(0))
+    seen = []
+    monkeypatch.setattr(planner, "hold_to_placement", lambda *a: seen.append(a) or (a[2], a[3]))
+    monkeypatch.setattr(planner, "IKSolver", lambda *a: (_ for _ in ()).throw(RuntimeError("stop")))
+    for prior in (True, False):
+        with pytest.raises(RuntimeError, match="stop"):
+            planner.plan_assembly(task, pair, start.T_world_a, start.T_world_b, np.zeros(6),
+                                  planner.PlannerConfig(placement_prior=prior))
+    assert len(seen) == 1  # on by default; off when the config says so
