@@ -186,6 +186,58 @@ def test_ctrl_c_with_workers_keeps_finished_trials(tmp_path):
     assert len({t["seed"] for t in trials}) == len(trials) >= 1
 
 
+def _children(pid: int) -> set[int]:
+    """The live child processes of ``pid`` (Linux /proc)."""
+    kids: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            kids |= {int(x) for x in (task / "children").read_text().split()}
+        except OSError:
+            pass
+    return kids
+
+
+@pytest.mark.slow
+def test_sigterm_to_the_parent_alone_ends_its_workers_and_keeps_finished_trials(tmp_path):
+    """A scheduler's or a timeout's SIGTERM reaches the parent only: it ends as Ctrl-C does, workers included
+    (Python's default would end the parent and leave the spawned workers running)."""
+    out = tmp_path / "r.json"
+    cmd = [sys.executable, "-m", "simassembly.run", "--task", "bread", "--policy", "oracle", "--trials", "6", "--workers", "2",
+           "--json", str(out)]
+    p = subprocess.Popen(cmd, cwd=REPO, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    workers: set[int] = set()
+    try:
+        deadline = time.monotonic() + 120
+        while not _trials(out) and p.poll() is None and time.monotonic() < deadline:
+            workers |= _children(p.pid)
+            time.sleep(0.05)
+        workers |= _children(p.pid)
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    trials = _trials(out)
+    if len(trials) < 6:
+        assert p.returncode == 130, err[-2000:]
+        assert f"{len(trials)} of 6 trials finished" in err
+    assert workers, "no worker process was seen"
+    deadline = time.monotonic() + 10
+    while any(Path(f"/proc/{w}").exists() and "zombie" not in _state(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    alive = [w for w in workers if Path(f"/proc/{w}").exists() and "zombie" not in _state(w)]
+    assert not alive, f"workers {alive} outlived the run"
+
+
+def _state(pid: int) -> str:
+    try:
+        return next((line for line in Path(f"/proc/{pid}/status").read_text().splitlines() if line.startswith("State:")), "").lower()
+    except OSError:
+        return "zombie"
+
+
 def _comparable(path: Path) -> list[str]:
     return [json.dumps({k: v for k, v in t.items() if k != "timings"}, sort_keys=True) for t in _trials(path)]
 

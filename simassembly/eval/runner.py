@@ -11,6 +11,7 @@ from __future__ import annotations
 import itertools
 import signal
 import sys
+import threading
 import traceback
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -141,6 +142,12 @@ def _finish_video(video, job: TrialJob, task: TaskSpec, r: TrialResult) -> None:
     r.timings["video"] = video.render_time
 
 
+def _sigterm_as_interrupt(signum: int, frame) -> None:
+    # a SIGTERM (a scheduler, `kill`, a CI timeout) ends a run as Ctrl-C does: the workers are ended and the trials
+    # that finished are kept; Python's default would kill this process alone and leave the workers running
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def _worker_init() -> None:
     # Ctrl-C reaches the whole process group: the parent handles it and ends the workers.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -197,12 +204,15 @@ class LocalPool:
         self.workers = workers
         self._policies: dict[PolicyKey, Policy] = {}  # this process's
         self._executor = None
+        self._sigterm_before = None  # the SIGTERM handler to put back on close (None: not changed)
         if workers > 1:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
 
             self._executor = ProcessPoolExecutor(max_workers=workers - 1, mp_context=mp.get_context("spawn"),
                                                  initializer=_worker_init)
+            if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+                self._sigterm_before = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
             for _ in range(workers - 1):  # one submit per worker: each spawns a process (none is idle yet)
                 self._executor.submit(warm_up)
 
@@ -274,6 +284,9 @@ class LocalPool:
     def close(self) -> None:
         """End the workers and close this process's policies; the pool cannot be used again."""
         pool, self._executor = self._executor, None
+        if self._sigterm_before is not None:
+            signal.signal(signal.SIGTERM, self._sigterm_before)
+            self._sigterm_before = None
         try:
             if pool is not None:
                 pool.shutdown(wait=True, cancel_futures=True)
