@@ -4,13 +4,14 @@ guard until it touches, never farther than the fingers clear B, and the task fil
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import re
 
 import numpy as np
 import pytest
 
-from simassembly.control.planner import fingers_free_travel
+from simassembly.control.planner import PlannerConfig, fingers_free_travel
 from simassembly.errors import ConfigError
 from simassembly.eval.trial import run_trial
 from simassembly.geometry import invert_pose, make_pose
@@ -105,13 +106,17 @@ def test_the_seek_measures_how_far_the_seat_was_misjudged():
     """A believed 20 mm lower along the stem is placed 20 mm high: the seek goes on until the foot touches the
     vase's floor, about 20 mm (plus the foot's 0-3 mm gap and the guard's lag) past the planned seat."""
     task = get_task("flower")
-    r = run_trial(task, _ALowered(-0.020), seed=1)
+    # the mechanism alone, on the estimates as given: with the placement prior (on by default) the planner picks
+    # another of the flower's symmetric grasps on this seed, one whose fingers leave no room to seek
+    raw = PlannerConfig(placement_prior=False)
+    trial = functools.partial(run_trial, planner_config=raw)
+    r = trial(task, _ALowered(-0.020), seed=1)
     assert r.success, r.detail
     went = float(re.search(r"touched ([0-9.]+) mm past the seat", r.detail).group(1))
     assert 18.0 <= went <= 28.0, r.detail
-    exact = run_trial(task, _ALowered(0.0), seed=1)
+    exact = trial(task, _ALowered(0.0), seed=1)
     assert exact.success, exact.detail
     went_exact = float(re.search(r"touched ([0-9.]+) mm past the seat", exact.detail).group(1))
     assert went_exact < 8.0 and went - went_exact == pytest.approx(20.0, abs=3.0)
-    plain = run_trial(dataclasses.replace(task, insertion=InsertionSpec()), _ALowered(-0.020), seed=1)
+    plain = trial(dataclasses.replace(task, insertion=InsertionSpec()), _ALowered(-0.020), seed=1)
     assert "touched" not in plain.detail  # without the key the place is the stiff line alone
