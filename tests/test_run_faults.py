@@ -161,29 +161,42 @@ def test_killed_run_resumes_with_every_seed_once(tmp_path):
     assert final[: len(first)] == first  # finished trials kept as they were
 
 
-@pytest.mark.slow
-def test_ctrl_c_with_workers_keeps_finished_trials(tmp_path):
+def _interrupted_run(tmp_path: Path, interrupt) -> tuple[subprocess.Popen, str, list[dict], set[int]]:
+    """A 6-trial oracle run with 2 workers, in its own process group like a shell job, ``interrupt(p)`` called once
+    its first trial is written: the process, its stderr, the trials kept and every worker process seen."""
     out = tmp_path / "r.json"
     cmd = [sys.executable, "-m", "simassembly.run", "--task", "bread", "--policy", "oracle", "--trials", "6", "--workers", "2",
            "--json", str(out)]
-    # its own process group, like a shell job: Ctrl-C reaches the parent and the workers
     p = subprocess.Popen(cmd, cwd=REPO, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
+    workers: set[int] = set()
     try:
         deadline = time.monotonic() + 120
         while not _trials(out) and p.poll() is None and time.monotonic() < deadline:
+            workers |= _children(p.pid)
             time.sleep(0.05)
-        os.killpg(p.pid, signal.SIGINT)
+        workers |= _children(p.pid)
+        interrupt(p)
         _, err = p.communicate(timeout=60)
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
-    trials = _trials(out)
+    return p, err, _trials(out), workers
+
+
+def _check_interrupted(p: subprocess.Popen, err: str, trials: list[dict]) -> None:
     if len(trials) < 6:  # interrupted before the end (the usual case)
         assert p.returncode == 130, err[-2000:]
         assert "--resume" in err and f"{len(trials)} of 6 trials finished" in err
     assert len({t["seed"] for t in trials}) == len(trials) >= 1
+
+
+@pytest.mark.slow
+def test_ctrl_c_with_workers_keeps_finished_trials(tmp_path):
+    # Ctrl-C reaches the whole process group: the parent and the workers
+    p, err, trials, _ = _interrupted_run(tmp_path, lambda p: os.killpg(p.pid, signal.SIGINT))
+    _check_interrupted(p, err, trials)
 
 
 def _children(pid: int) -> set[int]:
@@ -201,34 +214,18 @@ def _children(pid: int) -> set[int]:
 def test_sigterm_to_the_parent_alone_ends_its_workers_and_keeps_finished_trials(tmp_path):
     """A scheduler's or a timeout's SIGTERM reaches the parent only: it ends as Ctrl-C does, workers included
     (Python's default would end the parent and leave the spawned workers running)."""
-    out = tmp_path / "r.json"
-    cmd = [sys.executable, "-m", "simassembly.run", "--task", "bread", "--policy", "oracle", "--trials", "6", "--workers", "2",
-           "--json", str(out)]
-    p = subprocess.Popen(cmd, cwd=REPO, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)
-    workers: set[int] = set()
-    try:
-        deadline = time.monotonic() + 120
-        while not _trials(out) and p.poll() is None and time.monotonic() < deadline:
-            workers |= _children(p.pid)
-            time.sleep(0.05)
-        workers |= _children(p.pid)
-        p.send_signal(signal.SIGTERM)
-        _, err = p.communicate(timeout=60)
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
-    trials = _trials(out)
-    if len(trials) < 6:
-        assert p.returncode == 130, err[-2000:]
-        assert f"{len(trials)} of 6 trials finished" in err
+    p, err, trials, workers = _interrupted_run(tmp_path, lambda p: p.send_signal(signal.SIGTERM))
+    _check_interrupted(p, err, trials)
     assert workers, "no worker process was seen"
     deadline = time.monotonic() + 10
-    while any(Path(f"/proc/{w}").exists() and "zombie" not in _state(w) for w in workers) and time.monotonic() < deadline:
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
         time.sleep(0.1)
-    alive = [w for w in workers if Path(f"/proc/{w}").exists() and "zombie" not in _state(w)]
+    alive = [w for w in workers if _alive(w)]
     assert not alive, f"workers {alive} outlived the run"
+
+
+def _alive(pid: int) -> bool:
+    return Path(f"/proc/{pid}").exists() and "zombie" not in _state(pid)
 
 
 def _state(pid: int) -> str:
