@@ -1,4 +1,4 @@
-"""A test policy shared by the insertion tests: the truth, with B's estimate moved by a fixed offset."""
+"""Test policies shared by the insertion tests: the truth, with one estimate moved by a fixed offset."""
 
 from __future__ import annotations
 
@@ -21,3 +21,21 @@ class BOffsetPolicy(Policy):
     def predict(self, cloud_a, cloud_b):
         T_world_b = make_pose(translation=self.offset) @ self.truth.T_world_b
         return PosePrediction(m_a=invert_pose(self.truth.T_world_a), m_b=invert_pose(T_world_b))
+
+
+class AOffsetPolicy(Policy):
+    """Reports B exactly and A moved by ``offset_in_a`` [m] in A's own frame: the grasp lands that far off
+    on A, so A sits in the hand by minus that offset from where the plan assumes."""
+
+    name = "a-offset"
+    uses_ground_truth = True
+
+    def __init__(self, offset_in_a):
+        self.offset_in_a = offset_in_a
+
+    def observe_ground_truth(self, truth):
+        self.truth = truth
+
+    def predict(self, cloud_a, cloud_b):
+        T_world_a = self.truth.T_world_a @ make_pose(translation=self.offset_in_a)
+        return PosePrediction(m_a=invert_pose(T_world_a), m_b=invert_pose(self.truth.T_world_b))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-from offset_policy import BOffsetPolicy
+from offset_policy import AOffsetPolicy, BOffsetPolicy
 
 from simassembly.control.insertion import GuardedInsertion
 from simassembly.control.planner import PlannerConfig, plan_assembly
@@ -26,6 +26,17 @@ def test_search_finds_a_hole_the_straight_insertion_misses():
     assert "search" in with_search.detail and "push" in with_search.detail
     straight = run_trial(dataclasses.replace(task, insertion=InsertionSpec()), BOffsetPolicy(off), seed=2)
     assert not straight.success and straight.failure == "pins_not_inserted", straight.detail
+
+
+def test_a_plug_farther_back_in_the_hand_is_pushed_home_past_the_estimated_seat():
+    """A's estimate 6 mm towards its pins: the tips enter the holes untouched and reach the estimated seat 6 mm
+    short (pins 57-67% in, under the 70% the check asks); the spiral pattern then pushes on until A stalls home."""
+    task = get_task("plug")
+    r = run_trial(task, AOffsetPolicy([0.0, -0.006, 0.0]), seed=2)
+    assert r.success, r.detail
+    assert "straight in, no contact before the seat; push stalled (home)" in r.detail, r.detail
+    past = float(r.detail.split("push stalled (home), ")[1].split(" mm past the estimated seat")[0])
+    assert 4.0 < past < 8.0, r.detail  # it went on by about the offset, no more
 
 
 def test_the_plan_ends_in_one_guarded_insertion_step_only_with_a_search_radius():

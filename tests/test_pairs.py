@@ -146,6 +146,10 @@ def test_features_and_task_specific_clearances(task):
             body_bottom = -0.5 * p.params["body_height"]
             assert g[2, 3] - PAD_HALF_LENGTH >= body_bottom + 0.004
             assert g[1, 3] - PAD_HALF_WIDTH >= f.socket_face_y + 0.005
+            # behind the body's middle for room to the wall, the pads on the body
+            body_back = f.socket_face_y + p.params["body_length"]
+            assert g[1, 3] + PAD_HALF_WIDTH <= body_back + 1e-9
+            assert g[1, 3] >= min(0.5 * (f.socket_face_y + body_back) + 0.010, body_back - PAD_HALF_WIDTH) - 1e-9
 
 
 # ----------------------------------------------------- a wrong pose must not fit

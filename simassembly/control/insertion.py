@@ -11,7 +11,9 @@ simulator state about A or B.
    through position servos) and A can slide into a chamfer.
 2. *Guarded straight move* along the planned line. If the TCP falls behind its command along the
    insertion axis by ``contact_lag``, A has met something. Contact within ``seat_tolerance`` of the
-   estimated seat means seated; done.
+   estimated seat means seated; done. No contact before the estimated seat means the tips went in
+   untouched: the spiral pattern then pushes home as in step 4 (the seat is short when A sits farther
+   back in the hand than estimated); otherwise the seek below, if any.
 3. *Spiral search* otherwise: pressing ``preload`` beyond the contact depth (first in place for
    ``press_time``), the TCP spirals out in the plane normal to the axis (Archimedean, pitch and
    radius from the task) until the TCP advances ``entry_advance`` past the contact depth.
@@ -346,6 +348,17 @@ class GuardedInsertion:
                     contact = tcp()
                     break
             if contact is None:
+                if self.pattern == "spiral" and self.seek_depth <= 0:
+                    # the tips went in untouched and A is at the estimated seat, which is short when A sits farther
+                    # back in the hand than estimated: push home as after a search's entry (step 4)
+                    T = self.T_world_tcp_seat.copy()
+                    T[:3, 3] = tcp() + (a_seat + cfg.overshoot - float(axis @ tcp())) * axis
+                    bad, why, _ = drive(T, arm.joint_positions(), cfg.push_speed, stall)
+                    if bad:
+                        return _Outcome(bad, "unstable while pushing", arm.joint_positions())
+                    home = "stalled (home)" if why == "stall" else "no IK to push further" if why == "ik" else "reached the push target"
+                    return settle_here(f"straight in, no contact before the seat; push {home}, "
+                                       f"{1000 * (float(axis @ tcp()) - a_seat):.1f} mm past the estimated seat")
                 return seek_beyond("straight in, no contact before the seat")
             d_c = float(axis @ contact)
             if a_seat - d_c < cfg.seat_tolerance:

@@ -178,7 +178,8 @@ def execute_prediction(setup: TrialSetup, policy_name: str, pred: PosePrediction
     timings["simulate"] = time.perf_counter() - t3
     if run.failure is not None:
         stage = trial_stage(run.phases_done, checked=False)
-        return result(False, run.failure, run.detail, sim_time=ex.sim_time, stage=stage.value)
+        detail = "; ".join(x for x in (run.detail, *run.notes) if x)  # what the insertion did explains most drops
+        return result(False, run.failure, detail, sim_time=ex.sim_time, stage=stage.value)
 
     t4 = time.perf_counter()
     chk = check_trial(scene, plan.grasp_width, check_config)

@@ -33,9 +33,13 @@ Parameter keys ([lo, hi], metres unless noted): ``socket_size``, ``socket_aspect
 ``body_chamfer``.
 
 Grasp: from above on the body, TCP z = canonical -z, TCP y = canonical x
-(closing across the body width), TCP at the body's middle along y (pads
->= 9 mm behind the front face) and at a height that puts the pads' lowest
-point 5 mm above the body's bottom; width = body width.
+(closing across the body width), TCP ``GRASP_BEHIND_MIDDLE`` behind the body's
+middle along y (towards its back, the pads no farther back than the back face)
+and at a height that puts the pads' lowest point 5 mm above the body's bottom;
+width = body width. Behind the middle because the hand is what comes nearest
+the wall: at a grasp on the middle the gripper clears the wall by about 8 mm
+at the seat, so a plug that sits a few mm farther back in the hand than
+estimated cannot be pushed home (docs/design.md, "Control").
 Rest pose: the plug on the table as oriented canonically (body bottom on
 z=0, pins horizontal in the air), no stand.
 
@@ -52,7 +56,7 @@ import numpy as np
 import trimesh
 
 from ..geometry import Symmetry, make_pose, transform_points
-from ..hardware import PAD_HALF_LENGTH
+from ..hardware import PAD_HALF_LENGTH, PAD_HALF_WIDTH
 from .base import Family, Grasp, ObjectPair, Part, RestPose
 from .primitives import box, chamfered_rect, difference, hull, prism, top_down_rotation, union
 from .registry import register_family
@@ -61,6 +65,7 @@ TAPER_LENGTH = 0.0015  # [m]
 PIN_EMBED = 0.002  # pins start this deep inside the body (clean union) [m]
 BACK_MIN = 0.003  # socket material behind the holes [m]
 PAD_ABOVE_BOTTOM = 0.005  # [m]
+GRASP_BEHIND_MIDDLE = 0.010  # [m] the grasp's centre behind the body's middle (away from the pins), at most to the back face
 PLUG_MASS, SOCKET_MASS = 0.06, 0.2  # [kg]
 # friction: the socket's smooth face layer (0.35, geom priority 1 so it decides every contact on the face:
 # pin tips slide over it in a search) and everything else at 0.8 (pins in the hole walls, plug on the table)
@@ -190,7 +195,9 @@ def _generate(p: dict[str, float], shape_seed: int) -> ObjectPair:
     plug_mesh = union([body, *pins])
 
     z_tcp = -0.5 * bh + PAD_ABOVE_BOTTOM + PAD_HALF_LENGTH
-    grasp = Grasp(make_pose(top_down_rotation(np.pi / 2), [0.0, ts + 0.5 * bl, z_tcp]), bw)
+    # behind the body's middle, for room between the hand and the wall (see the module docstring); pads on the body
+    y_tcp = ts + min(0.5 * bl + GRASP_BEHIND_MIDDLE, bl - PAD_HALF_WIDTH)
+    grasp = Grasp(make_pose(top_down_rotation(np.pi / 2), [0.0, y_tcp, z_tcp]), bw)
     y_c = ts + 0.5 * (bl - L)
     rest = RestPose(make_pose(translation=[0.0, -y_c, 0.5 * bh]))
     sym = Symmetry.from_annotation({"rotation": {"y": 2}})
