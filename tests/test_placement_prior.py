@@ -1,4 +1,4 @@
-"""The placement prior: pose estimates held to the orientations the cell gives a trial's objects."""
+"""The placement prior: pose estimates held to the orientations and heights the cell gives a trial's objects."""
 
 from __future__ import annotations
 
@@ -69,6 +69,28 @@ def test_true_start_poses_are_kept_and_a_tilt_is_removed(task_name):
                 assert r_before > tilt  # (an axis of symmetry may absorb some of the tilt)
             # what stays is at most the 7° turn about the support's normal (less where a symmetry absorbs it)
             assert r_after < min(r_before + 1e-9, spin + math.radians(0.6)), (task_name, part.name, math.degrees(r_after))
+
+
+@pytest.mark.parametrize("task_name", ["cup", "flower", "bread", "plug", "bottle"])
+def test_the_supports_heights_are_held_and_a_stands_is_not(task_name):
+    """Estimates 9 mm off along every world axis: B's frame goes back onto the table top (the wall's plane), A's
+    centre to its rest pose's height when A lies on the table; along the support, and A on a stand, stay off."""
+    task = get_task(task_name)
+    off = np.array([0.009, -0.009, 0.009])
+    for seed in range(3):
+        pair = task.make_pair(task.test_seeds[seed])
+        start = sample_initial_pose(task, pair, np.random.default_rng(seed))
+        Ta, Tb = hold_to_placement(task, pair, make_pose(translation=off) @ start.T_world_a,
+                                   make_pose(translation=off) @ start.T_world_b)
+        normal = 0 if task.mount == "wall" else 2  # B's support normal: world x (wall) or z (table)
+        b_err = Tb[:3, 3] - start.T_world_b[:3, 3]
+        assert abs(b_err[normal]) < 1e-9
+        assert np.allclose(np.delete(b_err, normal), np.delete(off, normal), atol=1e-9)
+        c = _centre(pair.a)
+        a_err = (Ta[:3, :3] @ c + Ta[:3, 3]) - (start.T_world_a[:3, :3] @ c + start.T_world_a[:3, 3])
+        on_stand = pair.rest_poses[start.rest_index].stand is not None
+        assert abs(a_err[2] - (off[2] if on_stand else 0.0)) < 1e-9, (task_name, seed, a_err)
+        assert np.allclose(a_err[:2], off[:2], atol=1e-9)
 
 
 def test_the_planner_plans_with_the_held_estimates(monkeypatch):

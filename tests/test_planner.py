@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from simassembly.control.planner import PlannerConfig, grasp_candidates, plan_assembly
+from simassembly.control.planner import PlannerConfig, grasp_candidates, leading_point_in_tcp, plan_assembly
 from simassembly.errors import PlanningError
 from simassembly.eval.trial import setup_trial
 from simassembly.geometry import invert_pose, make_pose, rot_x, rot_z
@@ -195,3 +195,19 @@ def test_place_moves_with_a_shifted_b_estimate(task):
     np.testing.assert_allclose(moved.T_a_tcp, plan.T_a_tcp, atol=1e-9)
     np.testing.assert_allclose(moved.T_world_tcp_grasp, plan.T_world_tcp_grasp, atol=1e-9)
     np.testing.assert_allclose(moved.T_world_tcp_place, shift @ plan.T_world_tcp_place, atol=1e-9)
+
+
+def test_the_leading_point_is_the_plugs_pin_tips_in_the_tcp_frame():
+    """The point a jammed insertion turns A about: the centroid of the pins' tip faces (A's vertices farthest
+    along the insertion axis), given in the TCP frame of the chosen grasp."""
+    task = get_task("plug")
+    for shape in task.test_seeds[:3]:
+        pair = task.make_pair(shape)
+        f = pair.features
+        g = pair.grasps[0].T_a_tcp
+        T_place = make_pose(rot_z(0.3)) @ g  # any placement: the point is A's, carried by the grasp
+        ins = T_place[:3, :3] @ invert_pose(g)[:3, :3] @ pair.insertion_axis
+        p_tcp = leading_point_in_tcp(pair.a.mesh.vertices, g, T_place, ins)
+        p_a = g[:3, :3] @ p_tcp + g[:3, 3]  # back into A's frame
+        assert abs(p_a[1] - (f.socket_face_y - f.pin_length)) < 1e-3  # at the tips (within the 1 mm band)
+        assert abs(p_a[0]) < 1e-6 and abs(p_a[2]) < 1e-3  # between the two pins, at their height

@@ -84,6 +84,8 @@ class SearchConfig:
     max_false_entries: int = 6  # each failed push shoves A back in the hand a little: give up before it slips away
     peck_lift: float = 0.003  # [m] the peck pattern lifts A this far back off the contact between tries
     tilt_steps_deg: tuple[float, ...] = (3.0, -3.0, 6.0, -6.0)  # peck: tilts normal to the axis when A sticks part way in
+    # spiral: a jam short of the seat turns A about its leading point by these about each normal of the axis
+    pivot_steps_deg: tuple[float, ...] = (3.0, -3.0, 6.0, -6.0)
 
 
 def search_points(radius: float, pitch: float) -> np.ndarray:
@@ -138,6 +140,7 @@ class GuardedInsertion:
     config: SearchConfig = SearchConfig()
     pattern: str = "spiral"  # one of SEARCH_PATTERNS: "spiral" slides over B's face; "peck" lifts, steps, lowers
     seek_depth: float = 0.0  # [m] past the estimated seat, A goes on under the guard until it touches (0: stop at the seat)
+    tip_in_tcp: np.ndarray | None = None  # [m] A's leading point in the TCP frame (planner.leading_point_in_tcp); None: no pivot
 
     phases: ClassVar[tuple[Phase, ...]] = (Phase.INSERT, Phase.RELEASE, Phase.RETREAT)
 
@@ -233,6 +236,28 @@ class GuardedInsertion:
             T = np.eye(4)
             T[:3, :3] = axis_angle_to_matrix(about, angle) @ R0
             T[:3, 3] = tcp()
+            q0 = arm.joint_positions()
+            q1 = ik.solve(T, q0)
+            if q1 is None:
+                return None, "ik"
+            n = max(1, int(round(cfg.press_time / dt)))
+            for k in range(1, n + 1):
+                bad = arm.step(q0 + (k / n) * (q1 - q0), g)
+                if bad:
+                    return bad, None
+            T[:3, 3] = tcp() + (a_seat + cfg.overshoot - float(axis @ tcp())) * axis
+            bad, why, _ = drive(T, q1, cfg.push_speed, stall)
+            return bad, why
+
+        def pivot_and_push(angle: float, about: np.ndarray) -> tuple[str | None, str | None]:
+            """From the planned orientation at the TCP's position now, turn A by ``angle`` [rad] about the world
+            direction ``about`` through its leading point (``tip_in_tcp``), over ``press_time``, then push home."""
+            R0 = self.T_world_tcp_seat[:3, :3]
+            lead = R0 @ np.asarray(self.tip_in_tcp, float)
+            Rt = axis_angle_to_matrix(about, angle)
+            T = np.eye(4)
+            T[:3, :3] = Rt @ R0
+            T[:3, 3] = tcp() + lead - Rt @ lead  # the leading point stays where it is
             q0 = arm.joint_positions()
             q1 = ik.solve(T, q0)
             if q1 is None:
@@ -432,6 +457,26 @@ class GuardedInsertion:
                             return _Outcome(bad, "unstable while rocking", arm.joint_positions())
                     advance = float(axis @ tcp()) - d_c
                     rolled = f", rocked (deepest at {best_deg:+.0f} deg about the axis)"
+                if self.tip_in_tcp is not None and cfg.jam_advance <= advance < depth_needed:
+                    # in the holes and jammed short: A turned in the hand binds its tips; turn it about them
+                    # (about both normals of the axis, each way), pushing after each, and end at the deepest
+                    best, best_turn = advance, None
+                    for about, deg in ((w, d) for d in cfg.pivot_steps_deg for w in (u, v)):
+                        bad, why = pivot_and_push(math.radians(deg), about)
+                        if bad:
+                            return _Outcome(bad, "unstable while pivoting", arm.joint_positions())
+                        advance = float(axis @ tcp()) - d_c
+                        if advance > best + cfg.rock_gain:
+                            best, best_turn = advance, (about, deg)
+                        if advance >= depth_needed:
+                            break
+                    else:
+                        if best_turn is not None:
+                            bad, why = pivot_and_push(math.radians(best_turn[1]), best_turn[0])
+                            if bad:
+                                return _Outcome(bad, "unstable while pivoting", arm.joint_positions())
+                    advance = float(axis @ tcp()) - d_c
+                    rolled += f", pivoted ({'%+.0f deg' % best_turn[1] if best_turn else 'none went deeper'})"
                 if advance >= depth_needed:
                     home = "stalled (home)" if why == "stall" else "no IK to push further" if why == "ik" else "reached the push target"
                     return settle_here(f"in after {t_search:.1f} s of search at {1000 * r:.1f} mm from the contact point "

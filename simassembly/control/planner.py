@@ -154,6 +154,17 @@ def fingers_free_travel(T_world_tcp: np.ndarray, width: float, direction: np.nda
     return float(np.maximum(enter[hit], 0.0).min()) if hit.any() else math.inf
 
 
+def leading_point_in_tcp(verts_a: np.ndarray, T_a_tcp: np.ndarray, T_world_tcp_place: np.ndarray,
+                         insertion_world: np.ndarray, band: float = 0.001) -> np.ndarray:
+    """Where A's leading end (the centroid of its vertices within ``band`` [m] of the farthest along the unit
+    world ``insertion_world``) is in the TCP frame [m], A held by the grasp ``T_a_tcp`` as at ``T_world_tcp_place``:
+    the point A enters B by, about which a jammed insertion turns A (``GuardedInsertion.tip_in_tcp``)."""
+    T_tcp_a = np.linalg.inv(T_a_tcp)
+    pts = np.asarray(verts_a, float) @ T_tcp_a[:3, :3].T + T_tcp_a[:3, 3]  # A's vertices in the TCP frame
+    lead = pts @ (T_world_tcp_place[:3, :3].T @ np.asarray(insertion_world, float))
+    return pts[lead >= lead.max() - band].mean(axis=0)
+
+
 def _offset(T: np.ndarray, delta_world: np.ndarray) -> np.ndarray:
     """``T`` (4x4) moved by ``delta_world`` [m], its rotation kept."""
     out = T.copy()
@@ -282,7 +293,8 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
                                           T_world_tcp_start=T_pre_ins, T_world_tcp_seat=T_place, axis=ins_world,
                                           radius=task.insertion.search_radius, pitch=task.insertion.search_pitch, ik=ik,
                                           retreat_distance=cfg.retreat_distance, release_swing=swing, config=cfg.search,
-                                          pattern=task.insertion.search_pattern, seek_depth=seek))
+                                          pattern=task.insertion.search_pattern, seek_depth=seek,
+                                          tip_in_tcp=leading_point_in_tcp(verts_a, T_a_tcp, T_place, ins_world)))
         else:
             steps += [seg_insert, seg_release, seg_retreat]
         return Plan(steps=steps, T_a_tcp=T_a_tcp, T_world_tcp_grasp=T_grasp, T_world_tcp_place=T_place,

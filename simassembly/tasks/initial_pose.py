@@ -14,7 +14,7 @@ import trimesh
 
 from ..errors import ConfigError
 from ..families.base import ObjectPair
-from ..geometry import make_pose, rot_x, rot_z
+from ..geometry import axis_angle_to_matrix, make_pose, rot_x, rot_z
 from .spec import TaskSpec
 
 TABLE_TOP_Z = 0.0  # [m]
@@ -80,19 +80,23 @@ def nearest_turn(R_est: np.ndarray, bases: list[np.ndarray], axis: np.ndarray) -
     world unit vector ``axis``. For one M the best θ has a closed form: trace(R_est^T R_axis(θ) M) is
     ``a cos θ + b sin θ + c`` with N = M R_est^T, a = tr N - uᵀNu and b = tr([u]x N), so θ = atan2(b, a); the
     largest trace is the smallest geodesic angle."""
+    return _nearest_turn(R_est, bases, axis)[0]
+
+
+def _nearest_turn(R_est: np.ndarray, bases: list[np.ndarray], axis: np.ndarray) -> tuple[np.ndarray, int]:
+    """:func:`nearest_turn` and the index of the base it turned."""
     u = np.asarray(axis, dtype=float)
-    K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
-    best, best_score = np.eye(3), -np.inf
-    for M in bases:
+    K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])  # [u]x: tr(K N) is b
+    best, best_i, best_score = np.eye(3), -1, -np.inf
+    for i, M in enumerate(bases):
         N = M @ R_est.T
         uNu = float(u @ N @ u)
         a, b = float(np.trace(N)) - uNu, float(np.trace(K @ N))
         theta = math.atan2(b, a)
         score = a * math.cos(theta) + b * math.sin(theta) + uNu
         if score > best_score:
-            c, s = math.cos(theta), math.sin(theta)
-            best, best_score = (c * np.eye(3) + s * K + (1 - c) * np.outer(u, u)) @ M, score
-    return best
+            best, best_i, best_score = axis_angle_to_matrix(u, theta) @ M, i, score
+    return best, best_i
 
 
 def _turned_about_centre(T_est: np.ndarray, R: np.ndarray, centre_local: np.ndarray) -> np.ndarray:
@@ -103,21 +107,34 @@ def _turned_about_centre(T_est: np.ndarray, R: np.ndarray, centre_local: np.ndar
 
 def hold_to_placement(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T_world_b_est: np.ndarray,
                       n_continuous: int = 36) -> tuple[np.ndarray, np.ndarray]:
-    """Pose estimates (4x4, world [m]) held to the orientations the cell gives a trial's objects before it starts
+    """Pose estimates (4x4, world [m]) held to the placements the cell gives a trial's objects before it starts
     (:func:`sample_initial_pose`): A lies on its support in one of its rest poses, turned about the vertical; B stands
     upright on the table turned about the vertical, or lies flush on the wall turned about the wall's normal.
 
     Each estimate keeps its centre (the mesh's bounding-box centre) and gets the nearest such orientation, A's and
     B's symmetries included (``n_continuous`` samples about a continuous axis), so only the tilt that the support
-    rules out is removed; what is left of the error (the turn about the support's normal, the position) is the
-    policy's. A robot knows its table, its wall and its parts' stable poses without looking; docs/design.md,
-    "Control", "Placement prior"."""
+    rules out is removed. The heights the support fixes are held too: B's frame on the table top (or on the wall's
+    plane), and A's centre at its rest pose's height when that rest pose lies on the table; on a stand (a rack
+    the planner does not model) A keeps its estimated height. What is left of the error (the turn about the
+    support's normal, the position along the support) is the policy's. A robot knows its table, its wall and its
+    parts' stable poses without looking; docs/design.md, "Control", "Placement prior"."""
     syms_a = pair.symmetry_a.elements(n_continuous)
-    rest_a = [rp.T_support_a[:3, :3] @ S for rp in pair.rest_poses for S in syms_a]
-    R_a = nearest_turn(T_world_a_est[:3, :3], rest_a, _WORLD_Z)
+    rests = [(rp, S) for rp in pair.rest_poses for S in syms_a]
+    R_a, i_a = _nearest_turn(T_world_a_est[:3, :3], [rp.T_support_a[:3, :3] @ S for rp, S in rests], _WORLD_Z)
     base_b = WALL_MOUNT_ROTATION if task.mount == "wall" else np.eye(3)
     R_b = nearest_turn(T_world_b_est[:3, :3], [base_b @ S for S in pair.symmetry_b.elements(n_continuous)],
                        _WORLD_X if task.mount == "wall" else _WORLD_Z)
     centre = lambda part: np.asarray(part.mesh.bounds.mean(0))  # noqa: E731 - the scene's centre of an object
-    return (_turned_about_centre(T_world_a_est, R_a, centre(pair.a)),
-            _turned_about_centre(T_world_b_est, R_b, centre(pair.b)))
+    c_a = centre(pair.a)
+    T_a = _turned_about_centre(T_world_a_est, R_a, c_a)
+    rp, S = rests[i_a]
+    if rp.stand is None:
+        # the frame T_support_a @ S is A placed as it starts (a symmetry keeps the origin): its centre's height
+        h = float((rp.T_support_a[:3, :3] @ S @ c_a + rp.T_support_a[:3, 3])[2]) + TABLE_TOP_Z
+        T_a[2, 3] += h - float((T_a[:3, :3] @ c_a + T_a[:3, 3])[2])
+    T_b = _turned_about_centre(T_world_b_est, R_b, centre(pair.b))
+    if task.mount == "wall":
+        T_b[0, 3] = float(task.initial_pose.wall_x)
+    else:
+        T_b[2, 3] = TABLE_TOP_Z
+    return T_a, T_b
