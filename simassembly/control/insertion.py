@@ -230,12 +230,8 @@ class GuardedInsertion:
 
         stall = lambda cmd_axial: "stall" if cmd_axial - float(axis @ tcp()) > cfg.stall_lag else None  # noqa: E731
 
-        def roll_and_push(angle: float, R0: np.ndarray, about: np.ndarray = axis) -> tuple[str | None, str | None]:
-            """Turn the TCP to ``angle`` [rad] about the world direction ``about`` (default the insertion axis)
-            from ``R0``, over ``press_time`` and about the TCP, then push home."""
-            T = np.eye(4)
-            T[:3, :3] = axis_angle_to_matrix(about, angle) @ R0
-            T[:3, 3] = tcp()
+        def turn_then_push(T: np.ndarray) -> tuple[str | None, str | None]:
+            """Go to the TCP pose ``T`` (4x4, a turn) over ``press_time``, then push home along the axis."""
             q0 = arm.joint_positions()
             q1 = ik.solve(T, q0)
             if q1 is None:
@@ -245,9 +241,18 @@ class GuardedInsertion:
                 bad = arm.step(q0 + (k / n) * (q1 - q0), g)
                 if bad:
                     return bad, None
+            T = T.copy()
             T[:3, 3] = tcp() + (a_seat + cfg.overshoot - float(axis @ tcp())) * axis
             bad, why, _ = drive(T, q1, cfg.push_speed, stall)
             return bad, why
+
+        def roll_and_push(angle: float, R0: np.ndarray, about: np.ndarray = axis) -> tuple[str | None, str | None]:
+            """Turn the TCP to ``angle`` [rad] about the world direction ``about`` (default the insertion axis)
+            from ``R0``, over ``press_time`` and about the TCP, then push home."""
+            T = np.eye(4)
+            T[:3, :3] = axis_angle_to_matrix(about, angle) @ R0
+            T[:3, 3] = tcp()
+            return turn_then_push(T)
 
         def pivot_and_push(angle: float, about: np.ndarray) -> tuple[str | None, str | None]:
             """From the planned orientation at the TCP's position now, turn A by ``angle`` [rad] about the world
@@ -258,18 +263,7 @@ class GuardedInsertion:
             T = np.eye(4)
             T[:3, :3] = Rt @ R0
             T[:3, 3] = tcp() + lead - Rt @ lead  # the leading point stays where it is
-            q0 = arm.joint_positions()
-            q1 = ik.solve(T, q0)
-            if q1 is None:
-                return None, "ik"
-            n = max(1, int(round(cfg.press_time / dt)))
-            for k in range(1, n + 1):
-                bad = arm.step(q0 + (k / n) * (q1 - q0), g)
-                if bad:
-                    return bad, None
-            T[:3, 3] = tcp() + (a_seat + cfg.overshoot - float(axis @ tcp())) * axis
-            bad, why, _ = drive(T, q1, cfg.push_speed, stall)
-            return bad, why
+            return turn_then_push(T)
 
         def peck(d_c: float) -> _Outcome:
             """The peck pattern (module docstring): A touched at depth ``d_c`` [m] along the axis, short of the seat."""
@@ -476,7 +470,8 @@ class GuardedInsertion:
                             if bad:
                                 return _Outcome(bad, "unstable while pivoting", arm.joint_positions())
                     advance = float(axis @ tcp()) - d_c
-                    rolled += f", pivoted ({'%+.0f deg' % best_turn[1] if best_turn else 'none went deeper'})"
+                    turned = f"{best_turn[1]:+.0f} deg" if best_turn else "none went deeper"
+                    rolled += f", pivoted ({turned})"
                 if advance >= depth_needed:
                     home = "stalled (home)" if why == "stall" else "no IK to push further" if why == "ik" else "reached the push target"
                     return settle_here(f"in after {t_search:.1f} s of search at {1000 * r:.1f} mm from the contact point "
