@@ -463,6 +463,7 @@ class GuardedInsertion:
                         if advance > best + cfg.rock_gain:
                             best, best_turn = advance, (about, deg)
                         if advance >= depth_needed:
+                            best_turn = (about, deg)  # the report names the turn that went in
                             break
                     else:
                         if best_turn is not None:
