@@ -230,6 +230,19 @@ class GuardedInsertion:
 
         stall = lambda cmd_axial: "stall" if cmd_axial - float(axis @ tcp()) > cfg.stall_lag else None  # noqa: E731
 
+        def push_home(R_tcp: np.ndarray, q_from: np.ndarray) -> tuple[str | None, str | None]:
+            """With the TCP's orientation ``R_tcp``, push along the axis to ``overshoot`` past the estimated seat,
+            stopping when the TCP stalls (step 4). Returns (unstable, stop reason)."""
+            T = np.eye(4)
+            T[:3, :3] = R_tcp
+            T[:3, 3] = tcp() + (a_seat + cfg.overshoot - float(axis @ tcp())) * axis
+            bad, why, _ = drive(T, q_from, cfg.push_speed, stall)
+            return bad, why
+
+        def pushed(why: str | None) -> str:
+            """How a push ended, for the trial's detail."""
+            return "stalled (home)" if why == "stall" else "no IK to push further" if why == "ik" else "reached the push target"
+
         def turn_then_push(T: np.ndarray) -> tuple[str | None, str | None]:
             """Go to the TCP pose ``T`` (4x4, a turn) over ``press_time``, then push home along the axis."""
             q0 = arm.joint_positions()
@@ -241,10 +254,7 @@ class GuardedInsertion:
                 bad = arm.step(q0 + (k / n) * (q1 - q0), g)
                 if bad:
                     return bad, None
-            T = T.copy()
-            T[:3, 3] = tcp() + (a_seat + cfg.overshoot - float(axis @ tcp())) * axis
-            bad, why, _ = drive(T, q1, cfg.push_speed, stall)
-            return bad, why
+            return push_home(T[:3, :3], q1)
 
         def roll_and_push(angle: float, R0: np.ndarray, about: np.ndarray = axis) -> tuple[str | None, str | None]:
             """Turn the TCP to ``angle`` [rad] about the world direction ``about`` (default the insertion axis)
@@ -370,13 +380,10 @@ class GuardedInsertion:
                 if self.pattern == "spiral" and self.seek_depth <= 0:
                     # the tips went in untouched and A is at the estimated seat, which is short when A sits farther
                     # back in the hand than estimated: push home as after a search's entry (step 4)
-                    T = self.T_world_tcp_seat.copy()
-                    T[:3, 3] = tcp() + (a_seat + cfg.overshoot - float(axis @ tcp())) * axis
-                    bad, why, _ = drive(T, arm.joint_positions(), cfg.push_speed, stall)
+                    bad, why = push_home(self.T_world_tcp_seat[:3, :3], arm.joint_positions())
                     if bad:
                         return _Outcome(bad, "unstable while pushing", arm.joint_positions())
-                    home = "stalled (home)" if why == "stall" else "no IK to push further" if why == "ik" else "reached the push target"
-                    return settle_here(f"straight in, no contact before the seat; push {home}, "
+                    return settle_here(f"straight in, no contact before the seat; push {pushed(why)}, "
                                        f"{1000 * (float(axis @ tcp()) - a_seat):.1f} mm past the estimated seat")
                 return seek_beyond("straight in, no contact before the seat")
             d_c = float(axis @ contact)
@@ -425,10 +432,7 @@ class GuardedInsertion:
                 if not entered:
                     continue
                 # push home along the axis, stopping when the TCP stalls
-                here = tcp()
-                T_goal = pose_at(0.0, 0.0)
-                T_goal[:3, 3] = here + (a_seat + cfg.overshoot - float(axis @ here)) * axis
-                bad, why, _ = drive(T_goal, arm.joint_positions(), cfg.push_speed, stall)
+                bad, why = push_home(R, arm.joint_positions())
                 R = self.T_world_tcp_seat[:3, :3]
                 if bad:
                     return _Outcome(bad, "unstable while pushing", arm.joint_positions())
@@ -474,9 +478,8 @@ class GuardedInsertion:
                     turned = f"{best_turn[1]:+.0f} deg" if best_turn else "none went deeper"
                     rolled += f", pivoted ({turned})"
                 if advance >= depth_needed:
-                    home = "stalled (home)" if why == "stall" else "no IK to push further" if why == "ik" else "reached the push target"
                     return settle_here(f"in after {t_search:.1f} s of search at {1000 * r:.1f} mm from the contact point "
-                                       f"({false_entries} false entries); push {home}{rolled}, {1000 * advance:.1f} mm past the contact")
+                                       f"({false_entries} false entries); push {pushed(why)}{rolled}, {1000 * advance:.1f} mm past the contact")
                 # a false entry (A tilted in the hand, a tip caught in a chamfer): back off, go on searching
                 false_entries += 1
                 if false_entries > cfg.max_false_entries:
