@@ -60,10 +60,10 @@ def test_the_plan_ends_in_one_guarded_insertion_step_only_with_a_search_radius()
 def test_search_gives_up_beyond_its_radius():
     task = get_task("plug")
     r = run_trial(task, BOffsetPolicy([0.0, 0.0, -0.02]), seed=2)  # 20 mm: outside the 9 mm search
-    # it either gives up on the face, or its pushes on false entries shove A out of the hand: never a success
+    # it gives up on the face, or its pushes on false entries shove A out of (or back in) the hand, so a push
+    # that the TCP's travel calls "in" left the pins short: never a success, and the detail says it searched
     assert not r.success and r.failure in ("pins_not_inserted", "dropped"), r.detail
-    if r.failure == "pins_not_inserted":
-        assert "found no opening" in r.detail
+    assert "search" in r.detail and "false entries" in r.detail, r.detail
 
 
 def test_insertion_section_is_validated(tmp_path):

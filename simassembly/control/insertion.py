@@ -22,7 +22,10 @@ simulator state about A or B.
    ``verify_fraction`` of the contact-to-seat distance deeper (A tilting in the hand also lets the
    TCP advance). A stall with the tips well inside (``jam_advance``) is a jam from the estimate's turn
    about the axis: the TCP rocks about the axis by ``roll_steps_deg`` in turn, pushing after each.
-   Otherwise it backs off to the spiral and searches on, up to ``max_false_entries``.
+   Otherwise it backs off to the spiral and searches on, up to ``max_false_entries``. The compliant
+   press keeps the tips sunk where such a push stalled (a tip in a hole's lead-in, A tilted), so the
+   next entry counts only ``rearm_travel`` further along the spiral (:class:`EntryGuard`): re-detected
+   on the next tick, it was the same false entry again, and each push shoves A back in the hand.
 5. The gripper opens while the arm still presses A home by ``release_preload``; then the command is
    set to where the arm is (no force jump) and the stiffness restored.
 6. *Retreat*: back out along the TCP's approach axis by the planner's retreat distance, from where
@@ -52,7 +55,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..errors import UnknownNameError
+from ..errors import ConfigError, UnknownNameError
 from ..geometry import axis_angle_to_matrix, perpendicular_basis
 from ..tasks.spec import SEARCH_PATTERNS
 from .arm import Arm
@@ -81,11 +84,47 @@ class SearchConfig:
     rock_gain: float = 0.0005  # [m] a turn that goes this much deeper is kept as the best
     roll_steps_deg: tuple[float, ...] = (2.0, -2.0, 4.0, -4.0, 6.0, -6.0)
     back_off_time: float = 0.2  # [s] held at the spiral after a false entry before searching on
-    max_false_entries: int = 6  # each failed push shoves A back in the hand a little: give up before it slips away
+    rearm_travel: float = 0.0015  # [m] of spiral path after a false entry before an entry counts again
+    max_false_entries: int = 10  # each failed push shoves A back in the hand a little: give up before it slips away
     peck_lift: float = 0.003  # [m] the peck pattern lifts A this far back off the contact between tries
     tilt_steps_deg: tuple[float, ...] = (3.0, -3.0, 6.0, -6.0)  # peck: tilts normal to the axis when A sticks part way in
     # spiral: a jam short of the seat turns A about its leading point by these about each normal of the axis
     pivot_steps_deg: tuple[float, ...] = (3.0, -3.0, 6.0, -6.0)
+
+    def __post_init__(self) -> None:
+        for name in ("stiffness_scale", "contact_lag", "entry_advance", "speed", "push_speed", "stall_lag", "press_time"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"SearchConfig.{name}={getattr(self, name)!r}: must be > 0")
+        if not self.rearm_travel >= 0:
+            raise ConfigError(f"SearchConfig.rearm_travel={self.rearm_travel!r} m: must be >= 0")
+        for name in ("ik_every", "max_false_entries"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < (1 if name == "ik_every" else 0):
+                raise ConfigError(f"SearchConfig.{name}={v!r}: must be an integer >= {1 if name == 'ik_every' else 0}")
+
+
+@dataclass
+class EntryGuard:
+    """The spiral search's entry test (module docstring, steps 3-4): the TCP more than ``entry_advance`` [m]
+    deeper along the axis than the first contact ``contact_depth`` [m] is an entry, except within
+    ``rearm_travel`` [m] of spiral path after a false one, where the tips are still sunk where that push stalled."""
+
+    contact_depth: float
+    entry_advance: float
+    rearm_travel: float
+    since_false: float = math.inf  # [m] of spiral path since the last false entry
+
+    def travelled(self, path: float) -> None:
+        """The spiral moved on by ``path`` [m]."""
+        self.since_false += path
+
+    def entered(self, tcp_depth: float) -> bool:
+        """Whether the TCP at ``tcp_depth`` [m] along the axis counts as an entry."""
+        return self.since_false >= self.rearm_travel and tcp_depth > self.contact_depth + self.entry_advance
+
+    def false_entry(self) -> None:
+        """The last entry's push did not go deep enough: disarm until the spiral has moved ``rearm_travel`` on."""
+        self.since_false = 0.0
 
 
 def search_points(radius: float, pitch: float) -> np.ndarray:
@@ -411,10 +450,12 @@ class GuardedInsertion:
 
             press_ticks = int(round(cfg.press_time / (dt * cfg.ik_every)))
             k = 0
+            guard = EntryGuard(d_c, cfg.entry_advance, cfg.rearm_travel)
             while r <= self.radius:
                 if k >= press_ticks:  # after the press, move along the spiral
                     theta += step_len / max(r, 0.5 * self.pitch)
                     r = self.pitch * theta / (2 * math.pi)
+                    guard.travelled(step_len)
                 k += 1
                 q_b = ik.solve(pose_at(r, theta), q_a)
                 if q_b is None:
@@ -425,7 +466,7 @@ class GuardedInsertion:
                     t_search += dt
                     if bad:
                         return _Outcome(bad, "unstable during the search", q_b)
-                    if float(axis @ tcp()) > d_c + cfg.entry_advance:
+                    if guard.entered(float(axis @ tcp())):
                         entered = True
                         break
                 q_a = q_b
@@ -484,6 +525,7 @@ class GuardedInsertion:
                 false_entries += 1
                 if false_entries > cfg.max_false_entries:
                     break
+                guard.false_entry()
                 back = pose_at(r, theta)
                 q_back = ik.solve(back, arm.joint_positions())
                 if q_back is None:
