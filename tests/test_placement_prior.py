@@ -22,6 +22,19 @@ def _centre(part) -> np.ndarray:
     return np.asarray(part.mesh.bounds.mean(0))
 
 
+def _turns(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Rotations (N, 3, 3) by each of ``angles`` [rad] about the unit ``axis`` (Rodrigues, batched)."""
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
+    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+
+
+def _angles_to(R: np.ndarray, Rs: np.ndarray) -> np.ndarray:
+    """Geodesic angles [rad] from ``R`` to each of ``Rs`` (N, 3, 3)."""
+    cos = (np.einsum("ij,nij->n", R, Rs) - 1.0) / 2.0  # trace(R^T R_n) = sum of the elementwise product
+    return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
 def test_nearest_turn_matches_a_brute_force_search():
     rng = np.random.default_rng(0)
     for _ in range(20):
@@ -31,12 +44,13 @@ def test_nearest_turn_matches_a_brute_force_search():
         R_est = axis_angle_to_matrix(axis, rng.uniform(-math.pi, math.pi)) @ bases[1]
         R_est = axis_angle_to_matrix(np.cross(axis, [0.3, 0.1, 0.9]) / np.linalg.norm(np.cross(axis, [0.3, 0.1, 0.9])), 0.2) @ R_est
         got = nearest_turn(R_est, bases, axis)
-        grid = [axis_angle_to_matrix(axis, t) @ M for t in np.linspace(-math.pi, math.pi, 3601) for M in bases]
-        best = min(rotation_angle(R_est.T @ R) for R in grid)
+        assert np.allclose(_turns(axis, np.array([0.3]))[0], axis_angle_to_matrix(axis, 0.3), atol=1e-12)  # the library's turn
+        grid = np.concatenate([_turns(axis, np.linspace(-math.pi, math.pi, 3601)) @ M for M in bases])
+        best = float(_angles_to(R_est, grid).min())
         assert rotation_angle(R_est.T @ got) <= best + 1e-6
         # the answer is one of the family: a turn about the axis of one base
-        assert min(rotation_angle(axis_angle_to_matrix(axis, t) @ M @ got.T) for t in np.linspace(-math.pi, math.pi, 7201)
-                   for M in bases) < 1e-3
+        fine = np.concatenate([_turns(axis, np.linspace(-math.pi, math.pi, 7201)) @ M for M in bases])
+        assert float(_angles_to(got, fine).min()) < 1e-3
 
 
 @pytest.mark.parametrize("task_name", ["cup", "flower", "bread", "plug", "bottle"])
