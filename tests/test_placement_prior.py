@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from simassembly.geometry import axis_angle_to_matrix, make_pose, relative_pose_error, rotation_angle
 from simassembly.tasks import get_task
@@ -22,17 +23,9 @@ def _centre(part) -> np.ndarray:
     return np.asarray(part.mesh.bounds.mean(0))
 
 
-def _turns(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Rotations (N, 3, 3) by each of ``angles`` [rad] about the unit ``axis`` (Rodrigues, batched)."""
-    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
-    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
-
-
-def _angles_to(R: np.ndarray, Rs: np.ndarray) -> np.ndarray:
-    """Geodesic angles [rad] from ``R`` to each of ``Rs`` (N, 3, 3)."""
-    cos = (np.einsum("ij,nij->n", R, Rs) - 1.0) / 2.0  # trace(R^T R_n) = sum of the elementwise product
-    return np.arccos(np.clip(cos, -1.0, 1.0))
+def _turns(axis: np.ndarray, angles: np.ndarray) -> Rotation:
+    """Rotations by each of ``angles`` [rad] about the unit ``axis``, as one batch."""
+    return Rotation.from_rotvec(angles[:, None] * axis[None, :])
 
 
 def test_nearest_turn_matches_a_brute_force_search():
@@ -44,13 +37,11 @@ def test_nearest_turn_matches_a_brute_force_search():
         R_est = axis_angle_to_matrix(axis, rng.uniform(-math.pi, math.pi)) @ bases[1]
         R_est = axis_angle_to_matrix(np.cross(axis, [0.3, 0.1, 0.9]) / np.linalg.norm(np.cross(axis, [0.3, 0.1, 0.9])), 0.2) @ R_est
         got = nearest_turn(R_est, bases, axis)
-        assert np.allclose(_turns(axis, np.array([0.3]))[0], axis_angle_to_matrix(axis, 0.3), atol=1e-12)  # the library's turn
-        grid = np.concatenate([_turns(axis, np.linspace(-math.pi, math.pi, 3601)) @ M for M in bases])
-        best = float(_angles_to(R_est, grid).min())
+        coarse, fine = (_turns(axis, np.linspace(-math.pi, math.pi, n)) for n in (3601, 7201))
+        best = min((Rotation.from_matrix(R_est).inv() * coarse * Rotation.from_matrix(M)).magnitude().min() for M in bases)
         assert rotation_angle(R_est.T @ got) <= best + 1e-6
         # the answer is one of the family: a turn about the axis of one base
-        fine = np.concatenate([_turns(axis, np.linspace(-math.pi, math.pi, 7201)) @ M for M in bases])
-        assert float(_angles_to(got, fine).min()) < 1e-3
+        assert min((Rotation.from_matrix(got).inv() * fine * Rotation.from_matrix(M)).magnitude().min() for M in bases) < 1e-3
 
 
 @pytest.mark.parametrize("task_name", ["cup", "flower", "bread", "plug", "bottle"])
