@@ -316,6 +316,16 @@ def test_unknown_preset_and_bad_scales_are_named():
         REALISTIC.randomised(np.random.default_rng(0), 2.0, 1.0)
 
 
+def test_a_noise_scale_on_the_ideal_sensor_is_refused_unless_it_changes_nothing():
+    assert get_sensor("ideal", 0.0).is_ideal and get_sensor("ideal", 1.0).is_ideal
+    for k in (0.5, 2.0):
+        with pytest.raises(ConfigError, match=f"noise scale {k} for sensor 'ideal': it has no noise to scale.*"
+                                              "realistic, harsh, kinect_v1"):
+            get_sensor("ideal", k)
+    with pytest.raises(ConfigError, match="must be a finite number >= 0"):  # a bad scale is named as such first
+        get_sensor("ideal", -1.0)
+
+
 def test_presets_carry_their_sources_and_figures():
     assert sensor_names()[:3] == ("ideal", "realistic", "harsh")
     for preset in PRESETS.values():

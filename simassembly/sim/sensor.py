@@ -393,10 +393,19 @@ def sensor_names() -> tuple[str, ...]:
 
 
 def get_sensor(name: str, noise_scale: float = 1.0) -> SensorModel:
-    """The preset ``name`` with its noise magnitudes times ``noise_scale`` (:meth:`SensorModel.scaled`)."""
+    """The preset ``name`` with its noise magnitudes times ``noise_scale`` (:meth:`SensorModel.scaled`).
+
+    A scale other than 0 or 1 on a preset without noise (``ideal``) is refused: it would run the exact
+    render under a label that says otherwise."""
     if name not in PRESETS:
         raise UnknownNameError("sensor", name, PRESETS)
-    return PRESETS[name].model.scaled(noise_scale)
+    model = PRESETS[name].model
+    scaled = model.scaled(noise_scale)  # validates the scale
+    if model.is_ideal and noise_scale not in (0, 1):
+        noisy = ", ".join(n for n, p in PRESETS.items() if not p.model.is_ideal)
+        raise ConfigError(f"sensor noise scale {noise_scale!r} for sensor {name!r}: it has no noise to scale (every scale "
+                          f"gives the exact render); use 1, or a sensor with noise: {noisy}")
+    return scaled
 
 
 # Perception's depth clean-up for every real camera below: an object pixel more than 10 mm off its object's
