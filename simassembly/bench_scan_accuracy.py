@@ -43,8 +43,10 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"--sensor-noise-scale {k}: must be a finite number >= 0")
         sensors = {}
         for name in a.sensor or sensor_names():
-            model = get_sensor(name, k)
-            label = name if k == 1 else f"{name} x{k:g}"
+            # every preset by default: the one without noise is the exact render at any scale, so it stays unscaled
+            scale = k if a.sensor or not get_sensor(name).is_ideal else 1.0
+            model = get_sensor(name, scale)
+            label = name if scale == 1 else f"{name} x{scale:g}"
             sensors[label] = model
             if a.unfiltered and not model.depth_filter.is_off:
                 sensors[f"{label} (no filter)"] = replace(model, depth_filter=DepthFilter())

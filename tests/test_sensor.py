@@ -483,7 +483,10 @@ def test_dataset_camera_clouds_use_the_sensor(tmp_path, capsys):
     assert np.array_equal(ideal["cam_cloud_a"], zero["cam_cloud_a"]) and np.array_equal(ideal["full_cloud_a"], noisy["full_cloud_a"])
     assert not np.array_equal(ideal["cam_cloud_a"], noisy["cam_cloud_a"])
     for flags, says in ((["--sensor", "d999"], "unknown sensor"), (["--sensor-randomise", "2,1"], "--sensor-randomise"),
-                        (["--sensor-randomise", "x"], "LO,HI")):
+                        (["--sensor-randomise", "x"], "LO,HI"),
+                        (["--sensor-randomise", "0,1"], "sensor 'ideal' at noise scale 1.0 has no noise to randomise"),
+                        (["--sensor", "realistic", "--sensor-noise-scale", "0", "--sensor-randomise", "0,1"], "no noise to randomise"),
+                        (["--sensor", "ideal", "--sensor-noise-scale", "2"], "it has no noise to scale")):
         assert dataset.main(["--task", "cup", "--out", str(tmp_path), *flags]) == 2
         assert says in capsys.readouterr().err
     assert not any(tmp_path.iterdir())  # refused before any work
@@ -502,3 +505,18 @@ def test_workers_scan_as_a_serial_run_does():
     for seed in (0, 1):
         assert serial[seed].pred_err_a_mm == parallel[seed].pred_err_a_mm
         assert serial[seed].final_pose_a == parallel[seed].final_pose_a
+
+
+def test_scan_accuracy_scales_every_preset_but_the_exact_render(capsys, monkeypatch):
+    """With no --sensor every preset is measured; a scale other than 1 applies to the ones with noise and leaves
+    ``ideal`` as the exact render, while naming ``ideal`` with such a scale is refused before any scan."""
+    from simassembly import bench_scan_accuracy
+
+    seen = {}
+    monkeypatch.setattr(bench_scan_accuracy, "scan_accuracy", lambda task, sensors, seeds: seen.update(sensors) or [])
+    monkeypatch.setattr(bench_scan_accuracy, "format_accuracy_table", lambda rows: "")
+    assert bench_scan_accuracy.main(["--task", "plug", "--seeds", "1", "--sensor-noise-scale", "2"]) == 0
+    assert set(seen) == {"ideal", "realistic x2", "harsh x2", "kinect_v1 x2"}
+    assert seen["ideal"].is_ideal and seen["realistic x2"] == get_sensor("realistic", 2.0)
+    assert bench_scan_accuracy.main(["--task", "plug", "--sensor", "ideal", "--sensor-noise-scale", "2"]) == 2
+    assert "it has no noise to scale" in capsys.readouterr().err
