@@ -32,7 +32,7 @@ import numpy as np
 from ..errors import ConfigError, SimAssemblyError, UnknownNameError
 from ..families.base import ObjectPair
 from ..geometry import Symmetry, invert_pose, make_pose, random_rotation
-from ..sim.sensor import IDEAL, SensorModel, get_sensor, perception_tag, sensor_names
+from ..sim.sensor import IDEAL, SensorModel, get_sensor, noisy_sensor_names, perception_tag
 from ..tasks import TaskSpec
 
 MAX_DISCRETE = 8
@@ -139,10 +139,9 @@ def build_dataset(task: TaskSpec, split: str, n_shapes: int, n_points: int = 102
     if sensor_randomise is not None:
         model.randomised(np.random.default_rng(0), *sensor_randomise)  # a bad range fails before the first shape
         if model.is_ideal:  # every draw would be the exact render, under a label that says it was randomised
-            noisy = ", ".join(n for n in sensor_names() if not get_sensor(n).is_ideal)
             raise ConfigError(f"sensor randomisation {sensor_randomise!r}: sensor {sensor!r} at noise scale "
-                              f"{sensor_noise_scale!r} has no noise to randomise; use a sensor with noise ({noisy}) "
-                              "at a scale > 0")
+                              f"{sensor_noise_scale!r} has no noise to randomise; use a sensor with noise "
+                              f"({', '.join(noisy_sensor_names())}) at a scale > 0")
     seeds = list(task.train_seeds if split == "train" else task.test_seeds)[:n_shapes]
     rows: dict[str, list[np.ndarray]] = {}
     it = seeds

@@ -43,7 +43,7 @@ import numpy as np
 from ..errors import ConfigError, UnknownNameError
 from ..policies import LEARNED_NAMES, PolicyOptions, check_policy_spec, make_policy, options_tuple, policy_choices
 from ..provenance import git_commit
-from ..sim.sensor import PERCEPTION_VERSION, get_sensor, sensor_names
+from ..sim.sensor import PERCEPTION_VERSION, get_sensor, noisy_sensor_names, sensor_names
 from ..tasks import TaskSpec, get_task
 from .backends import check_backend, open_pool
 from .metrics import success_interval
@@ -97,7 +97,7 @@ class SensorSweepConfig:
         if any(isinstance(k, bool) or not isinstance(k, (int, float)) or not math.isfinite(k) or k < 0 for k in self.scales) \
                 or len(set(self.scales)) != len(self.scales):
             raise ConfigError(f"--sensor-noise {self.scales}: scales must be distinct finite numbers >= 0")
-        noisy = [n for n in sensor_names() if not get_sensor(n).is_ideal]
+        noisy = noisy_sensor_names()
         if self.sensor not in sensor_names():
             raise UnknownNameError("sensor (--sensor)", self.sensor, noisy)
         if get_sensor(self.sensor).is_ideal:

@@ -392,6 +392,11 @@ def sensor_names() -> tuple[str, ...]:
     return tuple(PRESETS)
 
 
+def noisy_sensor_names() -> tuple[str, ...]:
+    """The presets with noise to scale or randomise (all but those that are the exact render)."""
+    return tuple(n for n, p in PRESETS.items() if not p.model.is_ideal)
+
+
 def get_sensor(name: str, noise_scale: float = 1.0) -> SensorModel:
     """The preset ``name`` with its noise magnitudes times ``noise_scale`` (:meth:`SensorModel.scaled`).
 
@@ -402,9 +407,8 @@ def get_sensor(name: str, noise_scale: float = 1.0) -> SensorModel:
     model = PRESETS[name].model
     scaled = model.scaled(noise_scale)  # validates the scale
     if model.is_ideal and noise_scale not in (0, 1):
-        noisy = ", ".join(n for n, p in PRESETS.items() if not p.model.is_ideal)
         raise ConfigError(f"sensor noise scale {noise_scale!r} for sensor {name!r}: it has no noise to scale (every scale "
-                          f"gives the exact render); use 1, or a sensor with noise: {noisy}")
+                          f"gives the exact render); use 1, or a sensor with noise: {', '.join(noisy_sensor_names())}")
     return scaled
 
 
