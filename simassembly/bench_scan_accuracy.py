@@ -21,7 +21,7 @@ from dataclasses import replace
 from .errors import ConfigError, SimAssemblyError
 from .eval.scan_accuracy import format_accuracy_table, scan_accuracy
 from .sim.renderer import check_gl_env, check_renderer
-from .sim.sensor import DepthFilter, get_sensor, sensor_names
+from .sim.sensor import DepthFilter, get_sensor, noisy_sensor_names, sensor_names
 from .tasks import get_task, task_names
 
 
@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
         sensors = {}
         for name in a.sensor or sensor_names():
             # every preset by default: the one without noise is the exact render at any scale, so it stays unscaled
-            scale = k if a.sensor or not get_sensor(name).is_ideal else 1.0
+            scale = k if a.sensor or name in noisy_sensor_names() else 1.0
             model = get_sensor(name, scale)
             label = name if scale == 1 else f"{name} x{scale:g}"
             sensors[label] = model
