@@ -80,8 +80,9 @@ def workcell_geoms(model: mujoco.MjModel, exclude: np.ndarray) -> np.ndarray:
     return ids[~np.isin(ids, exclude)]
 
 
-def _geom_mesh(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> trimesh.Trimesh | None:
-    """Geom ``g`` as a world-frame triangle mesh (meshes and boxes; other primitives are not used)."""
+def _geom_mesh(model: mujoco.MjModel, g: int, xpos: np.ndarray, xmat: np.ndarray) -> trimesh.Trimesh | None:
+    """Geom ``g`` as a triangle mesh at world position ``xpos`` [m] and rotation ``xmat`` (9,) (meshes and boxes;
+    other primitives are not used)."""
     gtype = int(model.geom_type[g])
     if gtype == int(mujoco.mjtGeom.mjGEOM_MESH):
         mid = int(model.geom_dataid[g])
@@ -93,8 +94,8 @@ def _geom_mesh(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> trimesh.Tr
     else:
         return None
     T = np.eye(4)
-    T[:3, :3] = data.geom_xmat[g].reshape(3, 3)
-    T[:3, 3] = data.geom_xpos[g]
+    T[:3, :3] = np.asarray(xmat).reshape(3, 3)
+    T[:3, 3] = xpos
     return mesh.apply_transform(T)
 
 
@@ -108,10 +109,13 @@ class WorkcellSurface:
         self.tree = cKDTree(points)
 
     @classmethod
-    def from_geoms(cls, model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray, spacing_m: float) -> WorkcellSurface:
+    def from_geoms(cls, model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray, spacing_m: float,
+                   poses: list[tuple[np.ndarray, np.ndarray]] | None = None) -> WorkcellSurface:
+        """``poses``: each geom's (xpos, xmat) to place it with; default its pose in ``data``."""
         pts, nrm = [], []
         for i, g in enumerate(geoms):
-            mesh = _geom_mesh(model, data, int(g))
+            xpos, xmat = poses[i] if poses is not None else (data.geom_xpos[int(g)], data.geom_xmat[int(g)])
+            mesh = _geom_mesh(model, int(g), xpos, xmat)
             if mesh is None or mesh.area <= 0:
                 continue
             n = max(1, int(math.ceil(mesh.area / spacing_m**2)))
@@ -131,14 +135,20 @@ def workcell_surface(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarr
     """The :class:`WorkcellSurface` of ``geoms`` as placed in ``data``, kept for later scenes with the same cell.
 
     The key is the geoms' types, sizes, meshes and world poses: every trial of a task scans with the
-    arm at the same pose, so the surface is sampled once per cell."""
+    arm at the same pose, so the surface is sampled once per cell. The poses are rounded to 1e-9 for the key,
+    and the surface is built from those rounded poses, so it is a function of its key alone: a scene gets the
+    same surface (and the same clouds) whichever scenes the process scanned before (the arm's settled pose
+    differs between scenes far below the rounding)."""
     h = hashlib.sha256(np.float64(spacing_m).tobytes())
+    poses = []
     for g in geoms:
         g = int(g)
+        xpos, xmat = np.round(data.geom_xpos[g], 9), np.round(data.geom_xmat[g], 9)
+        poses.append((xpos, xmat))
         h.update(np.int64([g, model.geom_type[g], model.geom_dataid[g]]).tobytes())
         h.update(np.round(model.geom_size[g], 9).tobytes())
-        h.update(np.round(data.geom_xpos[g], 9).tobytes())
-        h.update(np.round(data.geom_xmat[g], 9).tobytes())
+        h.update(xpos.tobytes())
+        h.update(xmat.tobytes())
         mid = int(model.geom_dataid[g])
         if int(model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_MESH):
             v0, nv = int(model.mesh_vertadr[mid]), int(model.mesh_vertnum[mid])
@@ -148,7 +158,7 @@ def workcell_surface(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarr
     if hit is not None:
         _SURFACES.move_to_end(key)
         return hit
-    surface = WorkcellSurface.from_geoms(model, data, geoms, spacing_m)
+    surface = WorkcellSurface.from_geoms(model, data, geoms, spacing_m, poses)
     while len(_SURFACES) >= _MAX_SURFACES:
         _SURFACES.popitem(last=False)
     _SURFACES[key] = surface
