@@ -14,7 +14,8 @@ Writes into ``--out``:
 * ``results.md``: both tables with the command, the commit and the training budgets of the checkpoints.
 
 ``--report DIR`` also writes an HTML page ``DIR/index.html`` of the robot trials, one section per (task,
-policy) with every trial (``eval/report.py``).
+policy) with every trial (``eval/report.py``). The robot trials scan with the exact render (the ``ideal``
+sensor), the pose benchmark's camera clouds too: the comparison ranks the networks, not the camera.
 
 "Every available policy": the oracle (upper reference) and each learned policy whose checkpoints exist
 for all the tasks (``python -m simassembly.train_baselines`` trains the comparison set). Any policy spec
@@ -53,7 +54,9 @@ from .outputs import check_output_dir
 from .policies import PolicyOptions, check_policy_spec, make_policy, parse_policy_options
 from .provenance import git_commit
 from .sim.renderer import check_gl_env, check_renderer
+from .sim.sensor import IDEAL
 from .tasks import get_task
+from .tasks.outline import outline_store_key
 
 DEFAULT_OUT = Path("results/compare")
 REFERENCE_POLICIES = ("oracle",)
@@ -207,8 +210,9 @@ class Cache:
 
 def robot_key(entry: Entry, task: str, model: str | None) -> dict:
     # the seeds are not in the key: an entry holds whichever seeds finished, the run adds the missing ones
+    spec = get_task(task)
     return {"policy": entry.spec, "options": [list(kv) for kv in entry.options], "task": task, "split": "test",
-            "model_fingerprint": model, "task_sha256": task_file_digest(get_task(task))}
+            "model_fingerprint": model, "task_sha256": task_file_digest(spec), **outline_store_key(spec)}
 
 
 def pose_key(entry: Entry, task: str, shapes: int, model: str | None) -> dict:
@@ -236,7 +240,7 @@ def run_robot(policies: list[Entry], tasks: list[str], seed: int, trials: int, w
             done[e.label, t] = have
             for s in seeds:
                 if s not in have:
-                    job = TrialJob(get_task(t), e.spec, s, "test", e.options)
+                    job = TrialJob(get_task(t), e.spec, s, "test", e.options, sensor=IDEAL)
                     jobs.append(job)
                     owner[job] = e.label
     bar = None
@@ -561,7 +565,7 @@ true pose. Per-object (A, B) figures and latency are in `pose.csv`.
     (a.out / "results.md").write_text(text)
     if report_dir is not None:  # one results dict per (task, policy), as run writes them
         runs = [{**summarize(RunConfig(task=t, policy=e.spec, policy_options=e.options, trials=a.trials, seed=a.seed,
-                                       workers=a.workers, backend=a.backend, address=a.address),
+                                       workers=a.workers, backend=a.backend, address=a.address, sensor="ideal"),
                            robot[e.label, t], task_file_digest(get_task(t)), fingerprint(e, t)),
                  "label": e.label} for t in tasks for e in entries]
         print(f"report: {write_report(runs, report_dir, commit=commit, command=cmd)}", file=sys.stderr)

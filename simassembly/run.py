@@ -2,11 +2,12 @@
 
     python -m simassembly.run --task bread | --pairs DIR  --trials 10 [--policy SPEC [--policy-opt KEY=VALUE ...]]
         [--seed S] [--json PATH] [--resume] [--workers N] [--backend local|ray [--address HOST:PORT]]
-        [--on-policy-error stop|continue] [--sensor NAME [--sensor-noise-scale K]]
+        [--on-policy-error stop|continue] [--sensor NAME [--sensor-noise-scale K]] [--outline-refinement on|off]
         [--video DIR [--video-camera CAM] [--video-size WxH] [--video-fps F]] [--report DIR]
 
 ``--policy`` defaults to ``twobytwo``, the paper's network; ``oracle`` (the true poses) measures the
-pipeline's own ceiling. A spec may also name an installed plugin, ``package.module:Factory`` or
+pipeline's own ceiling. ``--sensor`` defaults to ``realistic``, a RealSense D415-class depth camera
+(``sim/sensor.py``); ``ideal`` is the exact render. A spec may also name an installed plugin, ``package.module:Factory`` or
 ``remote://HOST:PORT`` (``python -m simassembly.serve``); ``--checkpoint PATH`` and ``--pose-noise MM,DEG``
 are shorthands for ``--policy-opt checkpoint=PATH`` and ``--policy-opt pose_noise=MM,DEG``. A trial the
 policy fails (it raised, returned a non-rigid pose, its server went away) is a ``policy_error``:
@@ -51,6 +52,7 @@ from .sim.sensor import SensorModel, get_sensor, sensor_names
 from .sim.video import check_video_dir
 from .tasks import get_task, task_names
 from .tasks.loader import pairs_task
+from .tasks.outline import task_outline
 
 EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_FAILED = 2, 130, 1
 PAIRS_PREFIX = "pairs:"  # RunConfig.task of a --pairs run until the folder is read
@@ -76,9 +78,13 @@ def parse_args(argv: list[str] | None) -> tuple[RunConfig, dict, str | None]:
     p.add_argument("--trials", type=int, default=10, help="number of trials [10]")
     p.add_argument("--seed", type=int, default=0, help="base seed; trial i uses seed+i [0]")
     p.add_argument("--split", default="test", help=f"shape split, one of {', '.join(SPLITS)} [test]")
-    p.add_argument("--sensor", default="ideal", help=f"the depth cameras' model, one of {', '.join(sensor_names())} [ideal]")
+    p.add_argument("--sensor", default="realistic",
+                   help=f"the depth cameras' model, one of {', '.join(sensor_names())} [realistic]")
     p.add_argument("--sensor-noise-scale", type=float, default=1.0, metavar="K",
                    help="factor on every noise magnitude of --sensor, >= 0; 0 is the ideal sensor [1]")
+    p.add_argument("--outline-refinement", default="on", choices=("on", "off"), help="turn A's estimate onto the sides of its outline seen from "
+                   "above, where the task's family promises one (docs/design.md, \"Outline refinement\"); off: plan "
+                   "with the policy's estimate as given. One of on, off [on]")
     p.add_argument("--pose-noise", default=None, help="noisy-oracle error MM,DEG (= --policy-opt pose_noise=MM,DEG) [30,20]")
     p.add_argument("--checkpoint", default=None, help="learned policies: checkpoint file (= --policy-opt checkpoint=PATH) "
                    "[policies/<policy>/<task>.pt]")
@@ -101,7 +107,8 @@ def parse_args(argv: list[str] | None) -> tuple[RunConfig, dict, str | None]:
     task = a.task if a.task is not None else PAIRS_PREFIX + a.pairs
     cfg = RunConfig(task=task, policy=a.policy, policy_options=(*opts,), trials=a.trials, seed=a.seed,  # type: ignore[arg-type]
                     split=a.split, json=a.json, resume=a.resume, workers=a.workers, on_policy_error=a.on_policy_error,
-                    backend=a.backend, address=a.address, sensor=a.sensor, sensor_noise_scale=a.sensor_noise_scale)
+                    backend=a.backend, address=a.address, sensor=a.sensor, sensor_noise_scale=a.sensor_noise_scale,
+                    outline_refinement=a.outline_refinement == "on")
     video = dict(directory=a.video, camera=a.video_camera, size=a.video_size, fps=a.video_fps, wrist=a.video_wrist, msaa=a.video_msaa)
     return cfg, video, a.report
 
@@ -183,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
         fingerprint = policy.fingerprint
         if json_path is not None:
             lock = ResultsLock(json_path).acquire()  # a second run writing this file is refused
-        done = load_results(json_path, cfg, sha, fingerprint) if cfg.resume else []
+        done = load_results(json_path, cfg, sha, fingerprint, outline_applies=task_outline(task) is not None) if cfg.resume else []
         if pool is None:  # Ray starts (or joins) last: seconds, and only for a run that will happen
             pool = open_pool(cfg.backend, cfg.workers, cfg.address)
             cfg = replace(cfg, workers=pool.workers)
@@ -222,7 +229,8 @@ def _run(cfg: RunConfig, task, vspec, json_path: Path | None, done: list[TrialRe
         print(f"note: overwriting {cfg.json} (use --resume to continue it)", file=sys.stderr)
     have = {r.seed for r in done}
     sensor = run_sensor(cfg)
-    jobs = (TrialJob(task, cfg.policy, s, cfg.split, cfg.policy_options, vspec, sensor=sensor)
+    jobs = (TrialJob(task, cfg.policy, s, cfg.split, cfg.policy_options, vspec, sensor=sensor,
+                     outline_refinement=cfg.outline_refinement)
             for s in range(cfg.seed, cfg.seed + cfg.trials) if s not in have)
     if cfg.resume:
         print(f"resuming {cfg.json}: {len(done)} of {cfg.trials} trials done, {cfg.trials - len(done)} to run", file=sys.stderr)

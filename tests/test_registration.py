@@ -168,6 +168,25 @@ def test_refinement_leaves_the_ideal_sensor_exact_and_changes_a_miscalibrated_sc
         assert shift_r < 1.5e-3 < shift_u
 
 
+def test_a_scan_does_not_depend_on_the_scenes_scanned_before(monkeypatch):
+    """The workcell's reference surface is kept per cell; a scene must get the same clouds whether the process built
+    that surface for it or for an earlier scene of the same cell (whose arm settled a hair differently)."""
+    import simassembly.sim.registration as registration
+
+    cfg = CameraConfig(sensor=get_sensor("realistic", 2.0))
+
+    def scan(name: str, seed: int) -> np.ndarray:
+        setup = setup_trial(get_task(name), seed)
+        return scan_clouds(setup.scene, cfg, rng=scan_rng(seed))[0]
+
+    monkeypatch.setattr(registration, "_SURFACES", type(registration._SURFACES)())
+    alone = scan("bread", 7)
+    monkeypatch.setattr(registration, "_SURFACES", type(registration._SURFACES)())
+    scan("flower", 2)
+    after = scan("bread", 7)
+    assert np.array_equal(alone, after)
+
+
 # ----------------------------------------------------------------------------- the perception version in results
 def test_resume_refuses_realistic_trials_of_an_older_pipeline_and_keeps_ideal_ones(tmp_path):
     import json
@@ -176,7 +195,7 @@ def test_resume_refuses_realistic_trials_of_an_older_pipeline_and_keeps_ideal_on
     from simassembly.eval.runner import RunConfig
     from simassembly.sim.sensor import PERCEPTION_VERSION
 
-    realistic, ideal = RunConfig(task="cup", policy="oracle", sensor="realistic"), RunConfig(task="cup", policy="oracle")
+    realistic, ideal = RunConfig(task="cup", policy="oracle", sensor="realistic"), RunConfig(task="cup", policy="oracle", sensor="ideal")
     path = tmp_path / "r.json"
     write_json_atomic(path, summarize(realistic, []))
     assert json.loads(path.read_text())["perception"] == f"v{PERCEPTION_VERSION}"

@@ -457,16 +457,16 @@ def test_resume_refuses_a_file_of_another_sensor(tmp_path):
     write_json_atomic(path, summarize(RunConfig(task="cup", policy="oracle", sensor="realistic"), []))
     assert load_results(path, RunConfig(task="cup", policy="oracle", sensor="realistic"), None) == []
     with pytest.raises(ConfigError, match="sensor: 'realistic' in the file, 'ideal' now"):
-        load_results(path, RunConfig(task="cup", policy="oracle"), None)
+        load_results(path, RunConfig(task="cup", policy="oracle", sensor="ideal"), None)
     with pytest.raises(ConfigError, match="sensor_noise_scale: 1.0 in the file, 2.0 now"):
         load_results(path, RunConfig(task="cup", policy="oracle", sensor="realistic", sensor_noise_scale=2.0), None)
     # a file from before the sensor model was scanned with the ideal sensor
     old = json.loads(path.read_text())
     del old["config"]["sensor"], old["config"]["sensor_noise_scale"]
     path.write_text(json.dumps(old))
-    assert load_results(path, RunConfig(task="cup", policy="oracle"), None) == []
+    assert load_results(path, RunConfig(task="cup", policy="oracle", sensor="ideal"), None) == []
     with pytest.raises(ConfigError, match="sensor: 'ideal' in the file, 'realistic' now"):
-        load_results(path, RunConfig(task="cup", policy="oracle", sensor="realistic"), None)
+        load_results(path, RunConfig(task="cup", policy="oracle"), None)  # the default is realistic
 
 
 def test_dataset_camera_clouds_use_the_sensor(tmp_path, capsys):

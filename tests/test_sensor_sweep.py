@@ -268,3 +268,22 @@ def test_tiny_learned_sweep_writes_its_rows_and_resumes_without_new_trials(tmp_p
     before = (out / "cup.json").read_text()
     assert sweep_main(args) == 0
     assert ran == [] and (out / "cup.json").read_text() == before
+
+
+def test_a_plug_store_from_before_the_outline_refinement_runs_again_and_the_summary_says_it_acts(tmp_path):
+    """The refinement changes what the planner does with the plug's estimates, not the cup's: only the plug's key
+    records it (an older plug store is refused without --fresh; the cup's stays valid), and the summary names it."""
+    from simassembly.eval.sensor_sweep import TaskState, summary_markdown
+
+    plug, cup = get_task("plug"), get_task("cup")
+    cfg = _cfg(tmp_path, tasks=("plug", "cup"))
+    key = store_key(plug, cfg, "a" * 64)
+    assert key["outline_refinement"] == 1 and "outline_refinement" not in store_key(cup, cfg, "a" * 64)
+    old = {k: v for k, v in key.items() if k != "outline_refinement"}
+    save_store(tmp_path / "plug.json", old, [_record(1.0, 0)])
+    with pytest.raises(ConfigError, match="outline_refinement.*--fresh"):
+        load_store(tmp_path / "plug.json", key)
+    states = {"plug": TaskState(plug, tmp_path / "plug.json", key, False, []),
+              "cup": TaskState(cup, tmp_path / "cup.json", store_key(cup, cfg, "a" * 64), False, [])}
+    text = summary_markdown(cfg, {n: ([], s) for n, s in states.items()})
+    assert "outline refinement" in text and "acts on plug:" in text

@@ -33,6 +33,7 @@ from ..hardware import GRIPPER_MAX_OPENING, PAD_HALF_LENGTH, PAD_HALF_WIDTH
 from ..sim import robot
 from ..tasks import TaskSpec
 from ..tasks.initial_pose import hold_to_placement
+from ..tasks.outline import refine_by_outline, task_outline
 from .ik import IKConfig, IKSolver
 from .insertion import GuardedInsertion, SearchConfig
 from .trajectory import MIN_JERK_PEAK_TO_MEAN, Phase, Segment, Step
@@ -70,6 +71,9 @@ class PlannerConfig:
     # hold the estimates to the orientations the cell gives the objects (A on its rest pose, B upright or flush on the
     # wall) before planning: a tilt the support rules out would tilt the grasp or the insertion (tasks/initial_pose.py)
     placement_prior: bool = True
+    # before that, turn A's estimate onto the sides of its cloud's outline seen from above, where the family
+    # promises one (tasks/outline.py); needs A's observed cloud
+    outline_refinement: bool = True
     ik: IKConfig = IKConfig()  # every IK gain, tolerance and limit
     search: SearchConfig = SearchConfig()  # the guarded insertion, for tasks with a search radius
 
@@ -84,6 +88,7 @@ class Plan:
     T_world_tcp_place: np.ndarray  # the TCP with A seated (from B's estimated pose), 4x4 [m]
     grasp_width: float  # [m] A's width between the pads
     candidates_tried: int
+    outline_turn: float | None = None  # [rad] the outline refinement's turn of A's estimate about the vertical; None: not applied
     timings: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -186,8 +191,11 @@ def _line_duration(q: np.ndarray, dist: float, speed: float, cfg: PlannerConfig)
 
 
 def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T_world_b_est: np.ndarray,
-                  q_start: np.ndarray, config: PlannerConfig | None = None) -> Plan:
+                  q_start: np.ndarray, config: PlannerConfig | None = None, cloud_a: np.ndarray | None = None) -> Plan:
     """The full pick-and-insert trajectory for estimated poses; raises PlanningError('unreachable') if none.
+
+    ``cloud_a``: the points the cameras saw of A ((N, 3) world [m]), for the outline refinement; without it
+    (or with ``config.outline_refinement`` off) A's estimate goes to the placement prior as given.
 
     After the grasp A is lifted straight up to a carry height at which A,
     whatever its orientation, clears B (from B's estimated pose) by
@@ -195,6 +203,12 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
     line at that height, comes down above B, and inserts along B's axis.
     """
     cfg = config or PlannerConfig()
+    outline = task_outline(task) if cfg.outline_refinement and cloud_a is not None else None
+    outline_turn = None
+    if outline is not None:
+        refined = refine_by_outline(cloud_a, T_world_a_est, outline)
+        if refined is not None:
+            T_world_a_est, outline_turn = refined
     if cfg.placement_prior:
         T_world_a_est, T_world_b_est = hold_to_placement(task, pair, T_world_a_est, T_world_b_est)
     ik = IKSolver(task, cfg.ik)
@@ -298,5 +312,5 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
         else:
             steps += [seg_insert, seg_release, seg_retreat]
         return Plan(steps=steps, T_a_tcp=T_a_tcp, T_world_tcp_grasp=T_grasp, T_world_tcp_place=T_place,
-                    grasp_width=width, candidates_tried=tried)
+                    grasp_width=width, candidates_tried=tried, outline_turn=outline_turn)
     raise PlanningError("unreachable", f"none of {tried} grasp candidates has a feasible IK path")

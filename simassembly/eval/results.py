@@ -28,7 +28,7 @@ from .stages import STAGES, Stage
 from .trial import TrialResult
 
 # Keys of the results file's "config" that must match for --resume (the rest: how, not what, was run).
-RESUME_KEYS = ("task", "policy", "policy_options", "seed", "split", "sensor", "sensor_noise_scale")
+RESUME_KEYS = ("task", "policy", "policy_options", "seed", "split", "sensor", "sensor_noise_scale", "outline_refinement")
 INFRASTRUCTURE_FAILURES = ("policy_error",)
 
 
@@ -126,7 +126,8 @@ _TRIAL_FIELDS = {f.name for f in fields(TrialResult)}
 _REQUIRED_TRIAL_FIELDS = {f.name for f in fields(TrialResult) if f.default is MISSING and f.default_factory is MISSING}
 _INT_FIELDS = ("seed", "shape_seed")
 _STR_FIELDS = ("task", "policy", "detail")
-_FLOAT_FIELDS = ("t_err_mm", "r_err_deg", "pred_err_a_mm", "pred_err_a_deg", "pred_err_b_mm", "pred_err_b_deg", "sim_time")
+_FLOAT_FIELDS = ("t_err_mm", "r_err_deg", "pred_err_a_mm", "pred_err_a_deg", "pred_err_b_mm", "pred_err_b_deg",
+                 "outline_turn_deg", "sim_time")
 
 
 def _is_int(v: object) -> bool:
@@ -192,9 +193,12 @@ def trial_from_json(t: object, where: str) -> TrialResult:
     return TrialResult(**rest, **values, timings={k: float(v) for k, v in timings.items()})
 
 
-def load_results(path: Path, cfg: RunConfig, task_sha256: str | None, policy_fingerprint: str | None = None) -> list[TrialResult]:
+def load_results(path: Path, cfg: RunConfig, task_sha256: str | None, policy_fingerprint: str | None = None,
+                 outline_applies: bool = True) -> list[TrialResult]:
     """The finished trials of a results file that ``cfg`` may continue (infrastructure failures left out, so
-    they run again); ConfigError names what does not fit. Nothing is written here."""
+    they run again); ConfigError names what does not fit. Nothing is written here. ``outline_applies``: the
+    task's family promises an outline (tasks/outline.py), so a file from before the outline refinement planned
+    differently from a run with it on."""
     if not path.is_file():
         raise ConfigError(f"--resume: results file {str(path)!r} does not exist; run without --resume to start it")
     try:
@@ -206,8 +210,12 @@ def load_results(path: Path, cfg: RunConfig, task_sha256: str | None, policy_fin
         raise ConfigError(f"--resume: {str(path)!r} is not a simassembly results file "
                           "(expected an object with 'config' and 'trials')")
     old, new = dict(raw["config"]), asdict(cfg)
-    for key in ("sensor", "sensor_noise_scale"):  # files from before the sensor model scanned with the ideal one
-        old.setdefault(key, getattr(RunConfig, key))
+    for key, value in (("sensor", "ideal"), ("sensor_noise_scale", 1.0)):  # files from before the sensor model scanned
+        old.setdefault(key, value)                                           # with the exact render
+    if outline_applies:  # files from before the outline refinement planned with the policy's estimate as given
+        old.setdefault("outline_refinement", False)
+    else:  # the refinement never acts on this task: either setting continues the file
+        old["outline_refinement"] = cfg.outline_refinement
     try:
         old["policy_options"] = options_tuple(old.get("policy_options"))
     except ConfigError:

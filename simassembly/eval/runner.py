@@ -17,6 +17,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
+from ..control.planner import PlannerConfig
 from ..errors import ConfigError, InfrastructureError, PolicyError, SimAssemblyError
 from ..policies import PolicyOptions, make_policy
 from ..sim.sensor import IDEAL, SensorModel
@@ -44,8 +45,9 @@ class RunConfig:
     trials: int = 10
     seed: int = 0
     split: str = "test"
-    sensor: str = "ideal"  # the depth cameras' preset (sim/sensor.py); --resume must match it ...
+    sensor: str = "realistic"  # the depth cameras' preset (sim/sensor.py); --resume must match it ...
     sensor_noise_scale: float = 1.0  # ... and this factor on its noise magnitudes
+    outline_refinement: bool = True  # the planner turns A's estimate onto its outline (tasks/outline.py); a resume key
     json: str | None = None
     resume: bool = False
     workers: int | None = 1  # None: the backend's default (Ray: every CPU of the cluster)
@@ -76,6 +78,7 @@ class TrialJob:
     policy_options: PolicyOptions = ()
     video: VideoSpec | None = None
     sensor: SensorModel = IDEAL  # the depth cameras' model (sim/sensor.py)
+    outline_refinement: bool = True  # PlannerConfig.outline_refinement
 
 
 PolicyKey = tuple[str, PolicyOptions, str]  # spec, options, task (learned policies load per task)
@@ -104,7 +107,8 @@ def run_job(job: TrialJob, policies: dict[PolicyKey, Policy], on_tick: Callable 
     ticks = [f for f in (video.on_tick if video else None, on_tick) if f is not None]
     tick = ticks[0] if len(ticks) == 1 else (lambda scene: [f(scene) for f in ticks]) if ticks else None
     try:
-        r = run_trial(task, policy, job.seed, split=job.split, on_tick=tick, policy_name=job.policy, sensor=job.sensor)
+        r = run_trial(task, policy, job.seed, split=job.split, on_tick=tick, policy_name=job.policy, sensor=job.sensor,
+                      planner_config=None if job.outline_refinement else PlannerConfig(outline_refinement=False))
     except KeyboardInterrupt:
         if video:
             video.close()

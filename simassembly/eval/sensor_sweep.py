@@ -45,6 +45,7 @@ from ..policies import LEARNED_NAMES, PolicyOptions, check_policy_spec, make_pol
 from ..provenance import git_commit
 from ..sim.sensor import PERCEPTION_VERSION, get_sensor, noisy_sensor_names, sensor_names
 from ..tasks import TaskSpec, get_task
+from ..tasks.outline import outline_store_key
 from .backends import check_backend, open_pool
 from .metrics import success_interval
 from .results import INFRASTRUCTURE_FAILURES, replace_atomically
@@ -156,11 +157,13 @@ def sensor_digest(name: str) -> str:
 def store_key(task: TaskSpec, cfg: SensorSweepConfig, fingerprint: str | None) -> dict:
     """What stored trials must match to be reused: the task file as read, the policy (spec, options other than
     the checkpoint's path, and the model's fingerprint, which identifies the checkpoint by its bytes), the
-    sensor preset (its name and parameters) and the perception pipeline's version (``sim/sensor.py``)."""
+    sensor preset (its name and parameters), the perception pipeline's version (``sim/sensor.py``) and, where it
+    acts, the outline refinement's (``tasks/outline.py``)."""
     opts = [[k, v] for k, v in cfg.options_for(task.name) if k != "checkpoint"]
     return {"version": STORE_VERSION, "sweep": "sensor_noise", "task": task.name, "task_file_sha256": task.sha256,
             "policy": cfg.policy, "policy_options": opts, "policy_fingerprint": fingerprint, "sensor": cfg.sensor,
-            "sensor_sha256": sensor_digest(cfg.sensor), "perception_version": PERCEPTION_VERSION, "split": "test"}
+            "sensor_sha256": sensor_digest(cfg.sensor), "perception_version": PERCEPTION_VERSION, "split": "test",
+            **outline_store_key(task)}
 
 
 # ------------------------------------------------------------------------------------------- trials
@@ -495,6 +498,10 @@ def summary_markdown(cfg: SensorSweepConfig, per_task: dict[str, tuple[list[Scal
     if any(not s.uses_ground_truth and s.key["policy_fingerprint"] is None for _, s in per_task.values()):
         notes.append(f"- `{cfg.policy}` reports no fingerprint: the store cannot tell two of its models apart; "
                      "use a fresh --out for another model.")
+    refined = [name for name, (_, s) in per_task.items() if "outline_refinement" in s.key]
+    if refined:
+        notes.append(f"- The planner's outline refinement (docs/design.md, \"Outline refinement\") acts on {', '.join(refined)}: "
+                     "the estimate errors above are the policy's own, before it turns A.")
     if notes:
         lines += ["", *notes]
     return "\n".join(lines) + "\n"

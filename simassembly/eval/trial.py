@@ -47,6 +47,7 @@ class TrialResult:
     pred_err_a_deg: float = float("nan")
     pred_err_b_mm: float = float("nan")
     pred_err_b_deg: float = float("nan")
+    outline_turn_deg: float = float("nan")  # the outline refinement's turn of A's estimate (NaN: not applied)
     sim_time: float = 0.0
     timings: dict[str, float] = field(default_factory=dict)
     final_pose_a: list[list[float]] | None = None
@@ -87,6 +88,7 @@ class TrialSetup:
     pair: ObjectPair
     scene: Scene
     timings: dict[str, float] = field(default_factory=dict)
+    cloud_a: np.ndarray | None = None  # what the cameras saw of A (set by predict; (N, 3) world [m]), for the planner
 
 
 def setup_trial(task: TaskSpec, seed: int, split: str = "test") -> TrialSetup:
@@ -129,6 +131,7 @@ def predict(setup: TrialSetup, policy: Policy, sensor: SensorModel = IDEAL) -> P
         from ..sim.perception import CameraConfig, scan_clouds
 
         cloud_a, cloud_b = scan_clouds(setup.scene, CameraConfig(sensor=sensor), rng=scan_rng(setup.seed))
+    setup.cloud_a = cloud_a
     t2 = time.perf_counter()
     setup.timings["scan"] = t2 - t1
     pred = _call_policy("predict", lambda: policy.predict(cloud_a, cloud_b))
@@ -145,7 +148,8 @@ def execute_prediction(setup: TrialSetup, policy_name: str, pred: PosePrediction
                        planner_config: PlannerConfig | None = None, executor_config: ExecutorConfig | None = None,
                        check_config: CheckConfig | None = None,
                        on_tick: Callable[[Scene], None] | None = None) -> TrialResult:
-    """Plan with the predicted poses, execute in physics, settle and check."""
+    """Plan with the predicted poses (and A's cloud from :func:`predict`, for the outline refinement), execute in
+    physics, settle and check. The result's ``pred_err_*`` are the policy's own errors, before any refinement."""
     task, pair, scene, timings = setup.task, setup.pair, setup.scene, setup.timings
     truth = ground_truth(scene)
     ea = _pose_error(pred.T_world_a, truth.T_world_a, pair.symmetry_a, scene.center_a_local)
@@ -162,11 +166,13 @@ def execute_prediction(setup: TrialSetup, policy_name: str, pred: PosePrediction
     t2 = time.perf_counter()
     q_start = scene.data.qpos[scene.robot_ids.arm_qpos_adr].copy()
     try:
-        plan = plan_assembly(task, pair, pred.T_world_a, pred.T_world_b, q_start, planner_config)
+        plan = plan_assembly(task, pair, pred.T_world_a, pred.T_world_b, q_start, planner_config, cloud_a=setup.cloud_a)
     except PlanningError as exc:
         timings["plan"] = time.perf_counter() - t2
         return result(False, exc.reason, str(exc), stage=Stage.NONE.value)
     timings["plan"] = time.perf_counter() - t2
+    if plan.outline_turn is not None:
+        pred_errs["outline_turn_deg"] = math.degrees(plan.outline_turn)
 
     t3 = time.perf_counter()
     ex = Executor(scene, executor_config, on_tick=on_tick)

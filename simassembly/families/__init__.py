@@ -7,8 +7,8 @@ and ranges give the same pair, bit for bit.
 
 from __future__ import annotations
 
-from .base import Family, Grasp, NoCriteria, ObjectPair, Part, RestPose
+from .base import Family, Grasp, NoCriteria, ObjectPair, Part, PlanOutline, RestPose
 from .registry import family_names, generate_pair, get_family, register_family, sample_shape_params
 
-__all__ = ["Family", "NoCriteria", "ObjectPair", "Part", "Grasp", "RestPose", "family_names", "generate_pair", "get_family",
+__all__ = ["Family", "NoCriteria", "ObjectPair", "Part", "PlanOutline", "Grasp", "RestPose", "family_names", "generate_pair", "get_family",
            "register_family", "sample_shape_params"]

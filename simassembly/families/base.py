@@ -98,6 +98,29 @@ class RestPose:
 
 
 @dataclass(frozen=True)
+class PlanOutline:
+    """What a family's A looks like from above, in every rest pose: a rectangle whose sides run along canonical axes.
+
+    Category-level knowledge, as a symmetry is: it holds for every shape the task's ranges can draw, and a pose
+    policy may use it with nothing but the clouds (docs/design.md, "Outline refinement").
+
+    ``side_axis``: the canonical axis (0, 1, 2 for x, y, z) that lies horizontal in every rest pose, along one
+    pair of the rectangle's sides. ``side_is_long``: that side is never the shorter one, so a footprint seen
+    clearly longer than wide tells which way the axis runs (up to its sign). ``centred``: the vertical plane
+    through the canonical origin along ``side_axis`` is a mirror plane of A, so the origin lies on the
+    rectangle's centre line.
+    """
+
+    side_axis: int
+    side_is_long: bool
+    centred: bool
+
+    def __post_init__(self) -> None:
+        if isinstance(self.side_axis, bool) or self.side_axis not in (0, 1, 2):
+            raise ValueError(f"PlanOutline.side_axis={self.side_axis!r}: expected 0, 1 or 2 (canonical x, y, z)")
+
+
+@dataclass(frozen=True)
 class ObjectPair:
     """One generated pair: B (receiver) and A (fitting part), assembled, with robot annotations.
 
@@ -147,3 +170,8 @@ class Family(abc.ABC):
     def check(self, T_b_a: np.ndarray, pair: ObjectPair, criteria: Any) -> str | None:
         """The family's physical condition on A's pose in B's frame ``T_b_a`` (4x4): ``None`` when
         it holds, else ``"reason: detail"`` (the reason is a trial's failure name)."""
+
+    def plan_outline(self, shape_ranges: Mapping[str, tuple[float, float]]) -> PlanOutline | None:
+        """A's outline from above for every shape of ``shape_ranges`` (the task's ``[shape]`` table), or ``None``
+        when the family promises none (the default)."""
+        return None

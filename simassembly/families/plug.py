@@ -57,7 +57,7 @@ import trimesh
 
 from ..geometry import Symmetry, make_pose, transform_points
 from ..hardware import PAD_HALF_LENGTH, PAD_HALF_WIDTH
-from .base import Family, Grasp, ObjectPair, Part, RestPose
+from .base import Family, Grasp, ObjectPair, Part, PlanOutline, RestPose
 from .primitives import box, chamfered_rect, difference, hull, prism, top_down_rotation, union
 from .registry import register_family
 
@@ -128,6 +128,13 @@ class Plug(Family):
         if not lateral_ok or np.any(depth < criteria.min_pin_depth_fraction * f.pin_length):
             return f"pins_not_inserted: pin depths {depth.min() * 1000:.1f}/{depth.max() * 1000:.1f} mm of {f.pin_length * 1000:.0f} mm"
         return None
+
+    def plan_outline(self, shape_ranges: Mapping[str, tuple[float, float]]) -> PlanOutline:
+        """From above, the plug on the table is its body's rectangle (pins beyond its front face, often unseen): sides
+        along canonical x (width) and y (length, the pins' axis), mirror-symmetric about x = 0. Its length side is
+        never the shorter when the shortest body is at least as long as the widest is wide."""
+        return PlanOutline(side_axis=1, side_is_long=shape_ranges["body_length"][0] >= shape_ranges["body_width"][1],
+                           centred=True)
 
 
 def _generate(p: dict[str, float], shape_seed: int) -> ObjectPair:
