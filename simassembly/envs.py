@@ -227,6 +227,9 @@ class PoseAssemblyEnv(gym.Env):
                "visible_a": np.int64(0), "visible_b": np.int64(0)}
         info = result.to_json()
         info.pop("timings")  # wall-clock times: the rest of the result is deterministic
+        # an undefined figure (e.g. outline_turn_deg where the refinement did not act) is None, as in a results file:
+        # NaN is not equal to itself, so two equal results would not compare equal
+        info = {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in info.items()}
         if self.reward_kind == "dense":
             reward = shaped_reward(result.t_err_mm / 1000.0, math.radians(result.r_err_deg), result.success)
         else:
