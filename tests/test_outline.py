@@ -8,7 +8,7 @@ import pytest
 
 from simassembly.errors import ConfigError
 from simassembly.families import PlanOutline, get_family
-from simassembly.geometry import make_pose
+from simassembly.geometry import make_pose, rot_z
 from simassembly.tasks import get_task
 from simassembly.tasks.outline import (
     MIN_POINTS,
@@ -23,8 +23,7 @@ PLUG = PlanOutline(side_axis=1, side_is_long=True, centred=True)
 
 
 def _turn_z(deg: float) -> np.ndarray:
-    a = np.radians(deg)
-    return np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    return rot_z(np.radians(deg))
 
 
 def _plug_on_table(yaw_deg: float, xy=(0.42, 0.2), shape_seed: int = 10003):

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..families import get_family
 from ..families.base import PlanOutline
+from ..geometry import rot_z
 from .initial_pose import TABLE_TOP_Z
 from .spec import TaskSpec
 
@@ -131,11 +132,6 @@ def fit_outline(points_xy: np.ndarray) -> OutlineFit | None:
     return OutlineFit(v_dir, hi_v - lo_v, hi_u - lo_u, centre)
 
 
-def _turn_about_z(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def refine_by_outline(cloud_a: np.ndarray, T_world_a: np.ndarray, outline: PlanOutline) -> tuple[np.ndarray, float] | None:
     """``T_world_a`` (A's estimated canonical frame in the world, 4x4) turned about the vertical through the centroid
     of ``cloud_a`` ((N, 3) world points [m]) so that ``outline.side_axis`` runs along a side of the cloud's
@@ -171,7 +167,7 @@ def refine_by_outline(cloud_a: np.ndarray, T_world_a: np.ndarray, outline: PlanO
     heading = np.arctan2(flat[1], flat[0])
     turns = [(np.arctan2(d[1], d[0]) - heading + np.pi) % (2.0 * np.pi) - np.pi for d in candidates]
     k = int(np.argmin(np.abs(turns)))
-    R = _turn_about_z(turns[k])
+    R = rot_z(turns[k])
     pivot = np.array([*cloud[:, :2].mean(axis=0), 0.0])
     T[:3, :3] = R @ T[:3, :3]
     T[:3, 3] = pivot + R @ (T[:3, 3] - pivot)
