@@ -50,7 +50,7 @@ from gymnasium import spaces
 from .control.executor import Executor, ExecutorConfig
 from .errors import ActionError, ConfigError, InfrastructureError, SimAssemblyError, UnknownNameError
 from .eval.checks import check_trial
-from .eval.trial import SPLITS, execute_prediction, setup_trial
+from .eval.trial import SPLITS, Estimate, execute_prediction, setup_trial
 from .geometry import make_pose, quat_wxyz_to_matrix
 from .policies.base import PosePrediction
 from .seeding import scan_rng
@@ -209,8 +209,8 @@ class PoseAssemblyEnv(gym.Env):
             obs = _Clouds(self.cam_cfg.n_points).observe(scanner, scan_rng(trial_seed))
         finally:
             scanner.close()
-        # the planner's outline refinement reads what the agent saw of A, as in a run (docs/design.md, "Outline refinement")
-        setup.cloud_a = obs["cloud_a"].astype(np.float64) if obs["visible_a"] else None
+        # the refine stage's outline reads what the agent saw of A, as in a run (tasks/refinement.py)
+        self._cloud_a = obs["cloud_a"].astype(np.float64) if obs["visible_a"] else np.zeros((0, 3))
         self._setup = setup
         return obs, {"seed": trial_seed, "shape_seed": setup.shape_seed}
 
@@ -220,7 +220,7 @@ class PoseAssemblyEnv(gym.Env):
         # a bad action raises here and leaves the episode as it was
         pred = action_to_prediction(validate_action(action, self.action_space, POSE_ACTION_NAMES))
         setup, self._setup = self._setup, None
-        result = execute_prediction(setup, "gym", pred)
+        result = execute_prediction(setup, "gym", Estimate(pred, self._cloud_a, np.zeros((0, 3))))
         self._last_scene = setup.scene
         obs = {"cloud_a": np.zeros(self.observation_space["cloud_a"].shape, np.float32),
                "cloud_b": np.zeros(self.observation_space["cloud_b"].shape, np.float32),

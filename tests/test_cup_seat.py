@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from offset_policy import BOffsetPolicy
 
-from simassembly.control.insertion import search_points
+from simassembly.control.insertion import InsertionOutcome, SearchConfig, search_points
 from simassembly.errors import ConfigError, UnknownNameError
 from simassembly.eval.trial import run_trial
 from simassembly.policies.oracle import OraclePolicy
@@ -69,6 +69,9 @@ def test_peck_seats_a_lid_the_straight_place_leaves_on_the_rim(seed):
     off = [0.007, 0.0, 0.0]
     peck = run_trial(task, BOffsetPolicy(off), seed=seed)
     assert peck.success, peck.detail
+    line, search = InsertionOutcome.from_json(peck.insertion).steps
+    assert line.gave_up == "contact" and search.strategy == "peck" and search.went_in and search.tries >= 1
+    assert 0.0 < search.where <= task.insertion.search_radius and search.advance >= SearchConfig().entry_advance
     assert "in at peck" in peck.detail
     straight = run_trial(dataclasses.replace(task, insertion=InsertionSpec()), BOffsetPolicy(off), seed=seed)
     assert not straight.success and straight.failure == "lid_not_seated", straight.detail
@@ -79,6 +82,8 @@ def test_a_lid_far_beyond_the_search_radius_fails_the_physical_check():
     task = get_task("cup")
     r = run_trial(task, BOffsetPolicy([0.03, 0.0, 0.0]), seed=0)  # 30 mm: outside the 12 mm search
     assert not r.success and r.failure == "lid_not_seated", r.detail
+    peck = InsertionOutcome.from_json(r.insertion).final
+    assert peck.strategy == "peck" and not peck.went_in and peck.gave_up == "radius", r.insertion
     assert "found no opening" in r.detail
     assert r.t_err_mm > 10.0
 

@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 from offset_policy import AOffsetPolicy, BOffsetPolicy
 
-from simassembly.control.insertion import GuardedInsertion
+from simassembly.control.insertion import GuardedInsertion, InsertionOutcome
 from simassembly.control.planner import PlannerConfig, plan_assembly
 from simassembly.control.trajectory import Phase, Segment
 from simassembly.errors import ConfigError
@@ -23,7 +23,11 @@ def test_search_finds_a_hole_the_straight_insertion_misses():
     off = [0.0, 0.003, -0.003]  # 4.2 mm in the wall plane: far more than the 0.3-0.6 mm hole clearance
     with_search = run_trial(task, BOffsetPolicy(off), seed=2)
     assert with_search.success, with_search.detail
-    assert "search" in with_search.detail and "push" in with_search.detail
+    line, spiral = InsertionOutcome.from_json(with_search.insertion).steps
+    assert line.strategy == "straight" and line.gave_up == "contact"  # met the wall off the holes
+    assert spiral.strategy == "spiral" and spiral.went_in and spiral.where > 0.0 and spiral.push is not None
+    assert spiral.advance >= 0.75 * InsertionOutcome.from_json(with_search.insertion).contact_to_seat  # verified depth
+    assert "in after" in with_search.detail and f"{1000 * spiral.advance:.1f} mm past the contact" in with_search.detail
     straight = run_trial(dataclasses.replace(task, insertion=InsertionSpec()), BOffsetPolicy(off), seed=2)
     assert not straight.success and straight.failure == "pins_not_inserted", straight.detail
 
@@ -34,9 +38,10 @@ def test_a_plug_farther_back_in_the_hand_is_pushed_home_past_the_estimated_seat(
     task = get_task("plug")
     r = run_trial(task, AOffsetPolicy([0.0, -0.006, 0.0]), seed=2)
     assert r.success, r.detail
+    (line,) = InsertionOutcome.from_json(r.insertion).steps  # no search: the tips went in untouched
+    assert line.strategy == "straight" and line.went_in and line.push == "stall" and line.gave_up is None
+    assert 4.0 < 1000 * line.past_seat < 8.0, r.insertion  # it went on by about the offset, no more
     assert "straight in, no contact before the seat; push stalled (home)" in r.detail, r.detail
-    past = float(r.detail.split("push stalled (home), ")[1].split(" mm past the estimated seat")[0])
-    assert 4.0 < past < 8.0, r.detail  # it went on by about the offset, no more
 
 
 def test_the_plan_ends_in_one_guarded_insertion_step_only_with_a_search_radius():
@@ -63,7 +68,9 @@ def test_search_gives_up_beyond_its_radius():
     # it gives up on the face, or its pushes on false entries shove A out of (or back in) the hand, so a push
     # that the TCP's travel calls "in" left the pins short: never a success, and the detail says it searched
     assert not r.success and r.failure in ("pins_not_inserted", "dropped"), r.detail
-    assert "search" in r.detail and "false entries" in r.detail, r.detail
+    spiral = InsertionOutcome.from_json(r.insertion).final
+    assert spiral.strategy == "spiral" and not spiral.went_in and spiral.gave_up in ("radius", "false_entries", "ik"), r.insertion
+    assert "search found no opening" in r.detail and "false entries" in r.detail, r.detail
 
 
 def test_insertion_section_is_validated(tmp_path):

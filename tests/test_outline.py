@@ -1,5 +1,5 @@
 """Outline refinement: the rectangle fit, the turn it gives an estimate, when it keeps the estimate, the plug's
-promise, where the planner applies it, the run's flag and resume key, the stores' keys, and a robot trial."""
+promise, where the refine stage applies it, the run's flag and resume key, the stores' keys, and a robot trial."""
 
 import json
 
@@ -150,10 +150,10 @@ def test_only_the_plug_task_promises_an_outline_and_only_its_stores_record_the_r
         assert task_outline(get_task(name)) is None and outline_store_key(get_task(name)) == {}
 
 
-def test_the_planner_refines_before_the_placement_prior(monkeypatch):
-    """plan_assembly hands the placement prior A's refined estimate when it has A's cloud and the refinement is on,
-    and the policy's estimate as given otherwise (the cloud missing, or the refinement off)."""
-    import simassembly.control.planner as planner
+def test_the_refine_stage_turns_onto_the_outline_before_the_placement_prior(monkeypatch):
+    """The refine stage hands the placement prior A's refined estimate when it has A's cloud and the outline is on,
+    and the policy's estimate as given otherwise (the cloud missing, or the outline off)."""
+    import simassembly.tasks.refinement as refinement
 
     task = get_task("plug")
     T_true, cloud = _plug_on_table(70.0, shape_seed=task.test_seeds[0])
@@ -168,10 +168,10 @@ def test_the_planner_refines_before_the_placement_prior(monkeypatch):
         seen.append(T_a.copy())
         raise Stop
 
-    monkeypatch.setattr(planner, "hold_to_placement", spy)
-    for kw in ({"cloud_a": cloud}, {}, {"cloud_a": cloud, "config": planner.PlannerConfig(outline_refinement=False)}):
+    monkeypatch.setattr(refinement, "hold_to_placement", spy)
+    for cloud_a, cfg in ((cloud, None), (None, None), (cloud, refinement.RefinementConfig(outline=False))):
         with pytest.raises(Stop):
-            planner.plan_assembly(task, pair, T_est, np.eye(4), np.zeros(6), **kw)
+            refinement.refine_estimate(task, pair, refinement.RefinementInput(T_est, np.eye(4), cloud_a), cfg)
     refined, raw, off = seen
     assert abs(_yaw_error_deg(refined, T_true)) < 1.5
     assert np.array_equal(raw, T_est) and np.array_equal(off, T_est)
@@ -206,17 +206,17 @@ def test_run_flag_and_resume_key(tmp_path, capsys):
 def test_a_turned_estimate_fails_without_the_refinement_and_succeeds_with_it():
     """The network alone reads seed 20's plug 40 deg off under the realistic sensor: the grasp misses. The refined
     estimate puts the pins in. The success check is the physical one in both."""
-    from simassembly.control.planner import PlannerConfig
     from simassembly.eval.trial import execute_prediction, predict, setup_trial
     from simassembly.policies import make_policy
     from simassembly.sim.sensor import get_sensor
+    from simassembly.tasks.refinement import RefinementConfig
 
     task, policy = get_task("plug"), make_policy("twobytwo", task="plug")
     outcomes = {}
     for refine in (False, True):
         setup = setup_trial(task, 20)
         pred = predict(setup, policy, get_sensor("realistic"))
-        r = execute_prediction(setup, "twobytwo", pred, planner_config=PlannerConfig(outline_refinement=refine))
+        r = execute_prediction(setup, "twobytwo", pred, refinement_config=RefinementConfig(outline=refine))
         outcomes[refine] = r
     assert outcomes[False].pred_err_a_deg == outcomes[True].pred_err_a_deg > 20.0  # the policy's own error, both ways
     assert not outcomes[False].success and np.isnan(outcomes[False].outline_turn_deg)

@@ -98,17 +98,16 @@ def test_the_supports_heights_are_held_and_a_stands_is_not(task_name):
         assert np.allclose(a_err[:2], off[:2], atol=1e-9)
 
 
-def test_the_planner_plans_with_the_held_estimates(monkeypatch):
-    import simassembly.control.planner as planner
+def test_the_refine_stage_holds_the_estimates_unless_told_not_to(monkeypatch):
+    import simassembly.tasks.refinement as refinement
 
     task = get_task("plug")
     pair = task.make_pair(task.test_seeds[0])
     start = sample_initial_pose(task, pair, np.random.default_rng(0))
     seen = []
-    monkeypatch.setattr(planner, "hold_to_placement", lambda *a: seen.append(a) or (a[2], a[3]))
-    monkeypatch.setattr(planner, "IKSolver", lambda *a: (_ for _ in ()).throw(RuntimeError("stop")))
+    monkeypatch.setattr(refinement, "hold_to_placement", lambda *a: seen.append(a) or (a[2], a[3]))
+    est = refinement.RefinementInput(start.T_world_a, start.T_world_b)
     for prior in (True, False):
-        with pytest.raises(RuntimeError, match="stop"):
-            planner.plan_assembly(task, pair, start.T_world_a, start.T_world_b, np.zeros(6),
-                                  planner.PlannerConfig(placement_prior=prior))
+        out = refinement.refine_estimate(task, pair, est, refinement.RefinementConfig(placement_prior=prior))
+        assert np.array_equal(out.T_world_a, start.T_world_a) and out.outline_turn is None
     assert len(seen) == 1  # on by default; off when the config says so

@@ -13,14 +13,15 @@ from simassembly.errors import PlanningError
 from simassembly.eval.trial import setup_trial
 from simassembly.geometry import invert_pose, make_pose, rot_x, rot_z
 from simassembly.tasks import get_task
+from simassembly.tasks.refinement import RefinementInput, refine_estimate
 
 # cup: A (lid) symmetric about its axis, four grasps; bread: a 180-degree symmetry, one grasp;
 # plug: B on the wall, A inserted sideways
 TASKS = ["cup", "bread", "plug"]
 FLIP = make_pose(rot_z(math.pi))  # the parallel jaw's 180-degree turn about the approach axis
 DOWN = np.array([0.0, 0.0, -1.0])
-# the planner's own geometry on the estimates as given (the placement prior has tests/test_placement_prior.py)
-RAW = PlannerConfig(placement_prior=False)
+# the planner plans with the estimates as given (the refine stage, tests/test_placement_prior.py, comes before it)
+RAW = PlannerConfig()
 
 
 @functools.cache
@@ -129,20 +130,21 @@ def test_tilted_a_estimate_keeps_the_pick_from_above(task):
     down = plan.T_world_tcp_grasp[:3, 2] @ DOWN
     assert PlannerConfig().min_down_cos <= down < math.cos(math.radians(30))
     with pytest.raises(PlanningError) as e:
-        plan_assembly(setup.task, setup.pair, tilted, Tb, q, PlannerConfig(min_down_cos=math.cos(math.radians(30)), placement_prior=False))
+        plan_assembly(setup.task, setup.pair, tilted, Tb, q, PlannerConfig(min_down_cos=math.cos(math.radians(30))))
     assert e.value.reason == "unreachable"
 
 
 @pytest.mark.parametrize("task", TASKS)
 def test_the_placement_prior_takes_a_tilt_out_of_the_pick(task):
-    """The same 40 deg tilt with the prior on (the default): A is known to lie on a rest pose, so the pick is the
-    one the untilted estimate gets."""
+    """The same 40 deg tilt through the refine stage (the prior on by default): A is known to lie on a rest pose,
+    so the pick is the one the untilted estimate gets."""
     setup, Ta, Tb, q = _setup(task)
     tilted = Ta.copy()
     tilted[:3, :3] = rot_x(math.radians(40)) @ Ta[:3, :3]
     c = setup.scene.center_a_local
     tilted[:3, 3] = Ta[:3, :3] @ c + Ta[:3, 3] - tilted[:3, :3] @ c  # turned about A's centre
-    plan = plan_assembly(setup.task, setup.pair, tilted, Tb, q)
+    held = refine_estimate(setup.task, setup.pair, RefinementInput(tilted, Tb))
+    plan = plan_assembly(setup.task, setup.pair, held.T_world_a, held.T_world_b, q)
     assert plan.T_world_tcp_grasp[:3, 2] @ DOWN > math.cos(math.radians(12))
 
 
@@ -165,7 +167,7 @@ def test_poses_3_m_away_are_unreachable(task, moved):
     far = make_pose(translation=[3.0, 0.0, 0.0])
     Ta, Tb = (far @ Ta, Tb) if moved == "a" else (Ta, far @ Tb)
     with pytest.raises(PlanningError) as e:  # every candidate is out of reach: the first four are enough to try
-        plan_assembly(setup.task, setup.pair, Ta, Tb, q, PlannerConfig(max_candidates=4, placement_prior=False))
+        plan_assembly(setup.task, setup.pair, Ta, Tb, q, PlannerConfig(max_candidates=4))
     assert e.value.reason == "unreachable"
 
 

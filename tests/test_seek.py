@@ -11,7 +11,8 @@ import re
 import numpy as np
 import pytest
 
-from simassembly.control.planner import PlannerConfig, fingers_free_travel
+from simassembly.control.insertion import InsertionOutcome
+from simassembly.control.planner import fingers_free_travel
 from simassembly.errors import ConfigError
 from simassembly.eval.trial import run_trial
 from simassembly.geometry import invert_pose, make_pose
@@ -19,6 +20,7 @@ from simassembly.hardware import PAD_HALF_LENGTH
 from simassembly.policies.base import Policy, PosePrediction
 from simassembly.tasks import get_task
 from simassembly.tasks.loader import load_task_file
+from simassembly.tasks.refinement import RefinementConfig
 from simassembly.tasks.spec import InsertionSpec
 
 DOWN = np.array([0.0, 0.0, -1.0])
@@ -108,15 +110,23 @@ def test_the_seek_measures_how_far_the_seat_was_misjudged():
     task = get_task("flower")
     # the mechanism alone, on the estimates as given: with the placement prior (on by default) the planner picks
     # another of the flower's symmetric grasps on this seed, one whose fingers leave no room to seek
-    raw = PlannerConfig(placement_prior=False)
-    trial = functools.partial(run_trial, planner_config=raw)
+    raw = RefinementConfig(placement_prior=False)
+    trial = functools.partial(run_trial, refinement_config=raw)
+
+    def seek_travel_mm(r) -> float:
+        straight, seek = InsertionOutcome.from_json(r.insertion).steps
+        assert straight.strategy == "straight" and not straight.guarded and seek.strategy == "seek", r.insertion
+        assert seek.went_in and seek.gave_up is None, r.insertion  # it touched
+        return 1000.0 * seek.travel
+
     r = trial(task, _ALowered(-0.020), seed=1)
     assert r.success, r.detail
-    went = float(re.search(r"touched ([0-9.]+) mm past the seat", r.detail).group(1))
+    went = seek_travel_mm(r)
     assert 18.0 <= went <= 28.0, r.detail
+    assert f"touched {went:.1f} mm past the seat" in r.detail  # the prose is rendered from the typed outcome
     exact = trial(task, _ALowered(0.0), seed=1)
     assert exact.success, exact.detail
-    went_exact = float(re.search(r"touched ([0-9.]+) mm past the seat", exact.detail).group(1))
+    went_exact = seek_travel_mm(exact)
     assert went_exact < 8.0 and went - went_exact == pytest.approx(20.0, abs=3.0)
     plain = trial(dataclasses.replace(task, insertion=InsertionSpec()), _ALowered(-0.020), seed=1)
-    assert "touched" not in plain.detail  # without the key the place is the stiff line alone
+    assert plain.insertion is None and "touched" not in plain.detail  # without the key the place is the stiff line alone

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..geometry import invert_pose
 from ..sim.scene import Scene
+from .insertion.base import InsertionOutcome
 from .trajectory import Phase, Step, Unstable
 
 _UNSTABLE_WARNINGS = tuple(int(w) for w in (
@@ -48,7 +49,12 @@ class ExecutionResult:
     phases_done: list[Phase] = field(default_factory=list)
     sim_time: float = 0.0  # [s] simulated
     wall_time: float = 0.0  # [s]
-    notes: list[str] = field(default_factory=list)  # e.g. what a search insertion did
+    notes: list[object] = field(default_factory=list)  # what the steps found out, each rendered by str()
+
+    @property
+    def insertion(self) -> InsertionOutcome | None:
+        """What the plan's guarded insertion did, when it ran one that got as far as an outcome."""
+        return next((n for n in reversed(self.notes) if isinstance(n, InsertionOutcome)), None)
 
 
 class _Monitors:

@@ -32,8 +32,6 @@ from ..geometry import axis_angle_to_matrix, make_pose, rot_z, rotation_angle
 from ..hardware import GRIPPER_MAX_OPENING, PAD_HALF_LENGTH, PAD_HALF_WIDTH
 from ..sim import robot
 from ..tasks import TaskSpec
-from ..tasks.initial_pose import hold_to_placement
-from ..tasks.outline import refine_by_outline, task_outline
 from .ik import IKConfig, IKSolver
 from .insertion import GuardedInsertion, SearchConfig
 from .trajectory import MIN_JERK_PEAK_TO_MEAN, Phase, Segment, Step
@@ -68,12 +66,6 @@ class PlannerConfig:
     min_line_duration: float = 0.4  # [s] shortest Cartesian segment
     seek_finger_margin: float = 0.012  # [m] the fingers' bodies beyond the pads' faces and tips (a seek keeps them off B)
     seek_clearance: float = 0.004  # [m] the fingers stay this far from B's estimated surface at the end of a seek
-    # hold the estimates to the orientations the cell gives the objects (A on its rest pose, B upright or flush on the
-    # wall) before planning: a tilt the support rules out would tilt the grasp or the insertion (tasks/initial_pose.py)
-    placement_prior: bool = True
-    # before that, turn A's estimate onto the sides of its cloud's outline seen from above, where the family
-    # promises one (tasks/outline.py); needs A's observed cloud
-    outline_refinement: bool = True
     ik: IKConfig = IKConfig()  # every IK gain, tolerance and limit
     search: SearchConfig = SearchConfig()  # the guarded insertion, for tasks with a search radius
 
@@ -88,7 +80,6 @@ class Plan:
     T_world_tcp_place: np.ndarray  # the TCP with A seated (from B's estimated pose), 4x4 [m]
     grasp_width: float  # [m] A's width between the pads
     candidates_tried: int
-    outline_turn: float | None = None  # [rad] the outline refinement's turn of A's estimate about the vertical; None: not applied
     timings: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -191,11 +182,9 @@ def _line_duration(q: np.ndarray, dist: float, speed: float, cfg: PlannerConfig)
 
 
 def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T_world_b_est: np.ndarray,
-                  q_start: np.ndarray, config: PlannerConfig | None = None, cloud_a: np.ndarray | None = None) -> Plan:
-    """The full pick-and-insert trajectory for estimated poses; raises PlanningError('unreachable') if none.
-
-    ``cloud_a``: the points the cameras saw of A ((N, 3) world [m]), for the outline refinement; without it
-    (or with ``config.outline_refinement`` off) A's estimate goes to the placement prior as given.
+                  q_start: np.ndarray, config: PlannerConfig | None = None) -> Plan:
+    """The full pick-and-insert trajectory for estimated poses, planned as given (the trial's ``refine`` stage,
+    ``tasks/refinement.py``, comes first); raises PlanningError('unreachable') if none.
 
     After the grasp A is lifted straight up to a carry height at which A,
     whatever its orientation, clears B (from B's estimated pose) by
@@ -203,20 +192,28 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
     line at that height, comes down above B, and inserts along B's axis.
     """
     cfg = config or PlannerConfig()
-    outline = task_outline(task) if cfg.outline_refinement and cloud_a is not None else None
-    outline_turn = None
-    if outline is not None:
-        refined = refine_by_outline(cloud_a, T_world_a_est, outline)
-        if refined is not None:
-            T_world_a_est, outline_turn = refined
-    if cfg.placement_prior:
-        T_world_a_est, T_world_b_est = hold_to_placement(task, pair, T_world_a_est, T_world_b_est)
     ik = IKSolver(task, cfg.ik)
-    down = np.array([0.0, 0.0, -1.0])
+    cands = _ranked_candidates(pair, T_world_a_est, T_world_b_est, cfg)
     ins_world = T_world_b_est[:3, :3] @ np.asarray(pair.insertion_axis, float)
-    verts_a = np.asarray(pair.a.mesh.vertices)
     verts_b = np.asarray(pair.b.mesh.vertices) @ T_world_b_est[:3, :3].T + T_world_b_est[:3, 3]
     obstacle_top = float(verts_b[:, 2].max()) if task.mount == "table" else 0.0
+    tried = 0
+    for _, T_a_tcp, width, T_grasp, T_place in cands[: cfg.max_candidates]:
+        tried += 1
+        way = _Waypoints.of(pair, T_a_tcp, width, T_grasp, T_place, ins_world, obstacle_top, cfg)
+        lines = way.solve(ik, q_start, cfg)
+        if lines is None:
+            continue
+        steps = _steps(task, pair, lines, way, T_a_tcp, width, ins_world, verts_b, ik, cfg)
+        return Plan(steps=steps, T_a_tcp=T_a_tcp, T_world_tcp_grasp=T_grasp, T_world_tcp_place=T_place,
+                    grasp_width=width, candidates_tried=tried)
+    raise PlanningError("unreachable", f"none of {tried} grasp candidates has a feasible IK path")
+
+
+def _ranked_candidates(pair: ObjectPair, T_world_a_est: np.ndarray, T_world_b_est: np.ndarray,
+                       cfg: PlannerConfig) -> list[tuple[float, np.ndarray, float, np.ndarray, np.ndarray]]:
+    """(cost, T_a_tcp, width, T_world_tcp_grasp, T_world_tcp_place) of every grasp and place turn, cheapest first."""
+    down = np.array([0.0, 0.0, -1.0])
     # A symmetric under S is the same object in frame T_world_a @ S: the pick uses one frame, the place
     # may use any other, so place orientations are sampled over A's symmetry independently of the pick
     place_turns = [make_pose(S) for S in pair.symmetry_a.elements(cfg.symmetry_samples)]
@@ -238,10 +235,22 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
     if not cands:
         raise PlanningError("unreachable", "no grasp approaches A from above at its estimated pose")
     cands.sort(key=lambda c: c[0])  # stable: equal costs keep their generation order
+    return cands
 
-    tried = 0
-    for _, T_a_tcp, width, T_grasp, T_place in cands[: cfg.max_candidates]:
-        tried += 1
+
+@dataclass(frozen=True)
+class _Waypoints:
+    """The TCP poses of one candidate, 4x4 [m]: pre-grasp, grasp, lift, carry, pre-insert, place, released, retreat."""
+
+    poses: tuple[np.ndarray, ...]
+    z_carry: float  # [m] the carry height
+    release_width: float  # [m] the pads' opening at the release
+    swing: float  # [m] the TCP follows the pads forward by this while they open
+
+    @classmethod
+    def of(cls, pair: ObjectPair, T_a_tcp: np.ndarray, width: float, T_grasp: np.ndarray, T_place: np.ndarray,
+           ins_world: np.ndarray, obstacle_top: float, cfg: PlannerConfig) -> _Waypoints:
+        verts_a = np.asarray(pair.a.mesh.vertices)
         reach = float(np.linalg.norm(verts_a - T_a_tcp[:3, 3], axis=1).max())  # A's farthest point from the TCP [m]
         T_pre = _offset(T_grasp, -cfg.pre_grasp_distance * T_grasp[:3, 2])
         T_pre_ins = _offset(T_place, -cfg.pre_insert_distance * ins_world)
@@ -255,62 +264,67 @@ def plan_assembly(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarray, T
         swing = robot.pad_depth_for_opening(width) - robot.pad_depth_for_opening(release_width)
         T_released = _offset(T_place, swing * T_place[:3, 2])
         T_retreat = _offset(T_released, -cfg.retreat_distance * T_place[:3, 2])
+        return cls((T_pre, T_grasp, T_lift, T_carry, T_pre_ins, T_place, T_released, T_retreat), z_carry, release_width, swing)
+
+    def solve(self, ik: IKSolver, q_start: np.ndarray, cfg: PlannerConfig) -> list[np.ndarray] | None:
+        """Joint paths of the straight TCP lines between the waypoints, each seeded from the end of the last
+        (the first from the pre-grasp's solution); None when one does not solve."""
+        T_pre, _, T_lift, T_carry = self.poses[:4]
         q_pre = ik.solve(T_pre, q_start)
         if q_pre is None:
-            continue
-        # straight TCP lines, each seeded from the end of the previous one
-        waypoints = [T_pre, T_grasp, T_lift, T_carry, T_pre_ins, T_place, T_released, T_retreat]
+            return None
         lines: list[np.ndarray] = []
-        for T0, T1 in zip(waypoints[:-1], waypoints[1:], strict=True):
+        for T0, T1 in zip(self.poses[:-1], self.poses[1:], strict=True):
             line = ik.solve_line(T0, T1, lines[-1][-1] if lines else q_pre)
             if line is None and T0 is T_lift:
                 # the carry may turn A by 90 deg on the way; if the straight TCP line meets a wrist
                 # singularity, go in joint space instead, kept high enough that A still clears B
                 q_carry = ik.solve(T_carry, lines[-1][-1])
                 if q_carry is not None:
-                    line = ik.joint_path(lines[-1][-1], q_carry, z_carry - cfg.carry_clearance)
+                    line = ik.joint_path(lines[-1][-1], q_carry, self.z_carry - cfg.carry_clearance)
             if line is None:
-                break
+                return None
             lines.append(line)
-        if len(lines) < len(waypoints) - 1:
-            continue
-        approach, lift, transit, descend, insert, release, retreat = lines
-        g_open = robot.ctrl_for_opening(min(width + cfg.grasp_open_margin, GRIPPER_MAX_OPENING))
-        g_closed, g_release = robot.GRIPPER_CLOSED, robot.ctrl_for_opening(release_width)
-        hold = lambda q: np.array([q, q])  # noqa: E731 - a two-point segment that stays put
-        dist = lambda A, B: float(np.linalg.norm(A[:3, 3] - B[:3, 3]))  # noqa: E731
-        to_pre = np.array([q_start, q_pre])
-        turn = rotation_angle(T_lift[:3, :3].T @ T_carry[:3, :3])
-        steps: list[Step] = [
-            Segment(Phase.TO_PRE_GRASP, to_pre, _joint_duration(to_pre, cfg), robot.GRIPPER_OPEN, g_open),
-            Segment(Phase.APPROACH, approach, _line_duration(approach, cfg.pre_grasp_distance, cfg.approach_speed, cfg), g_open, g_open),
-            Segment(Phase.CLOSE, hold(approach[-1]), cfg.close_time, g_closed, g_closed),
-            Segment(Phase.LIFT, lift, _line_duration(lift, dist(T_grasp, T_lift), cfg.approach_speed, cfg), g_closed, g_closed),
-            Segment(Phase.TRANSIT, transit, max(_line_duration(transit, dist(T_lift, T_carry), cfg.transit_speed, cfg),
-                                                MIN_JERK_PEAK_TO_MEAN * turn / cfg.turn_speed), g_closed, g_closed),
-            Segment(Phase.DESCEND, descend, _line_duration(descend, dist(T_carry, T_pre_ins), cfg.approach_speed, cfg),
-                    g_closed, g_closed),
-        ]
-        seg_insert = Segment(Phase.INSERT, insert, _line_duration(insert, cfg.pre_insert_distance, cfg.insert_speed, cfg),
-                             g_closed, g_closed)
-        seg_release = Segment(Phase.RELEASE, release, cfg.release_time, g_closed, g_release)
-        seg_retreat = Segment(Phase.RETREAT, retreat, _line_duration(retreat, cfg.retreat_distance, cfg.approach_speed, cfg),
-                              g_release, g_release)
-        if task.insertion.guarded:
-            # the fit or the seat's depth is finer than the pose error: feel for it instead of trusting the line;
-            # a seek past the seat goes no farther than the fingers clear B (from B's estimated pose)
-            seek = task.insertion.seek_depth
-            if seek > 0:
-                free = fingers_free_travel(T_place, width, ins_world, verts_b, cfg.seek_finger_margin)
-                seek = max(0.0, min(seek, free - cfg.seek_clearance))
-            steps.append(GuardedInsertion(insert=seg_insert, release=seg_release, retreat=seg_retreat,
-                                          T_world_tcp_start=T_pre_ins, T_world_tcp_seat=T_place, axis=ins_world,
-                                          radius=task.insertion.search_radius, pitch=task.insertion.search_pitch, ik=ik,
-                                          retreat_distance=cfg.retreat_distance, release_swing=swing, config=cfg.search,
-                                          pattern=task.insertion.search_pattern, seek_depth=seek,
-                                          tip_in_tcp=leading_point_in_tcp(verts_a, T_a_tcp, T_place, ins_world)))
-        else:
-            steps += [seg_insert, seg_release, seg_retreat]
-        return Plan(steps=steps, T_a_tcp=T_a_tcp, T_world_tcp_grasp=T_grasp, T_world_tcp_place=T_place,
-                    grasp_width=width, candidates_tried=tried, outline_turn=outline_turn)
-    raise PlanningError("unreachable", f"none of {tried} grasp candidates has a feasible IK path")
+        return [np.array([q_start, q_pre]), *lines]
+
+
+def _steps(task: TaskSpec, pair: ObjectPair, lines: list[np.ndarray], way: _Waypoints, T_a_tcp: np.ndarray, width: float,
+           ins_world: np.ndarray, verts_b: np.ndarray, ik: IKSolver, cfg: PlannerConfig) -> list[Step]:
+    """The plan's steps along solved ``lines`` (to the pre-grasp, then one per waypoint pair)."""
+    to_pre, approach, lift, transit, descend, insert, release, retreat = lines
+    T_pre, T_grasp, T_lift, T_carry, T_pre_ins, T_place, _, _ = way.poses
+    g_open = robot.ctrl_for_opening(min(width + cfg.grasp_open_margin, GRIPPER_MAX_OPENING))
+    g_closed, g_release = robot.GRIPPER_CLOSED, robot.ctrl_for_opening(way.release_width)
+    hold = lambda q: np.array([q, q])  # noqa: E731 - a two-point segment that stays put
+    dist = lambda A, B: float(np.linalg.norm(A[:3, 3] - B[:3, 3]))  # noqa: E731
+    turn = rotation_angle(T_lift[:3, :3].T @ T_carry[:3, :3])
+    steps: list[Step] = [
+        Segment(Phase.TO_PRE_GRASP, to_pre, _joint_duration(to_pre, cfg), robot.GRIPPER_OPEN, g_open),
+        Segment(Phase.APPROACH, approach, _line_duration(approach, cfg.pre_grasp_distance, cfg.approach_speed, cfg), g_open, g_open),
+        Segment(Phase.CLOSE, hold(approach[-1]), cfg.close_time, g_closed, g_closed),
+        Segment(Phase.LIFT, lift, _line_duration(lift, dist(T_grasp, T_lift), cfg.approach_speed, cfg), g_closed, g_closed),
+        Segment(Phase.TRANSIT, transit, max(_line_duration(transit, dist(T_lift, T_carry), cfg.transit_speed, cfg),
+                                            MIN_JERK_PEAK_TO_MEAN * turn / cfg.turn_speed), g_closed, g_closed),
+        Segment(Phase.DESCEND, descend, _line_duration(descend, dist(T_carry, T_pre_ins), cfg.approach_speed, cfg),
+                g_closed, g_closed),
+    ]
+    seg_insert = Segment(Phase.INSERT, insert, _line_duration(insert, cfg.pre_insert_distance, cfg.insert_speed, cfg),
+                         g_closed, g_closed)
+    seg_release = Segment(Phase.RELEASE, release, cfg.release_time, g_closed, g_release)
+    seg_retreat = Segment(Phase.RETREAT, retreat, _line_duration(retreat, cfg.retreat_distance, cfg.approach_speed, cfg),
+                          g_release, g_release)
+    if not task.insertion.guarded:
+        return [*steps, seg_insert, seg_release, seg_retreat]
+    # the fit or the seat's depth is finer than the pose error: feel for it instead of trusting the line;
+    # a seek past the seat goes no farther than the fingers clear B (from B's estimated pose)
+    seek = task.insertion.seek_depth
+    if seek > 0:
+        free = fingers_free_travel(T_place, width, ins_world, verts_b, cfg.seek_finger_margin)
+        seek = max(0.0, min(seek, free - cfg.seek_clearance))
+    verts_a = np.asarray(pair.a.mesh.vertices)
+    return [*steps, GuardedInsertion(insert=seg_insert, release=seg_release, retreat=seg_retreat,
+                                     T_world_tcp_start=T_pre_ins, T_world_tcp_seat=T_place, axis=ins_world,
+                                     radius=task.insertion.search_radius, pitch=task.insertion.search_pitch, ik=ik,
+                                     retreat_distance=cfg.retreat_distance, release_swing=way.swing, config=cfg.search,
+                                     pattern=task.insertion.search_pattern, seek_depth=seek,
+                                     tip_in_tcp=leading_point_in_tcp(verts_a, T_a_tcp, T_place, ins_world))]

@@ -59,9 +59,10 @@ class Step(Protocol):
         """Planned duration [s] (a closed-loop step may take longer)."""
         ...
 
-    def run(self, arm: Arm, notes: list[str]) -> Generator[Phase, None, None]:
+    def run(self, arm: Arm, notes: list[object]) -> Generator[Phase, None, None]:
         """Drive ``arm``, yielding each phase of :attr:`phases` as it completes; raises :class:`Unstable`.
-        What the step found out on the way (e.g. what a search did) is appended to ``notes``."""
+        What the step found out on the way is appended to ``notes``: a string, or a typed record that renders
+        as one (a guarded insertion's :class:`~simassembly.control.insertion.InsertionOutcome`)."""
         ...
 
 
@@ -90,7 +91,7 @@ class Segment:
     def phases(self) -> tuple[Phase, ...]:
         return (self.phase,)
 
-    def run(self, arm: Arm, notes: list[str]) -> Generator[Phase, None, None]:
+    def run(self, arm: Arm, notes: list[object]) -> Generator[Phase, None, None]:
         """Track the segment tick by tick (position plus velocity feed-forward), then yield its phase."""
         dt = arm.control_dt
         for k in range(1, max(1, int(math.ceil(self.duration / dt))) + 1):

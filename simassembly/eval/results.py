@@ -19,6 +19,7 @@ from dataclasses import MISSING, asdict, fields
 from pathlib import Path
 from typing import IO
 
+from ..control.insertion import InsertionOutcome
 from ..errors import ConfigError
 from ..policies import options_tuple
 from ..sim.sensor import get_sensor, perception_tag
@@ -189,6 +190,8 @@ def trial_from_json(t: object, where: str) -> TrialResult:
         if (t["stage"] == Stage.ASSEMBLED) != t["success"]:
             raise ConfigError(f"{where}: success = {t['success']} with stage = {t['stage']!r}: "
                               "a trial is assembled iff it succeeds")
+    if t.get("insertion") is not None:  # files of earlier versions have none
+        InsertionOutcome.from_json(t["insertion"], f"{where}.insertion")  # validated; kept as the mapping it is
     rest = {k: v for k, v in t.items() if k not in values and k != "timings"}
     return TrialResult(**rest, **values, timings={k: float(v) for k, v in timings.items()})
 

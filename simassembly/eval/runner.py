@@ -17,11 +17,11 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
-from ..control.planner import PlannerConfig
 from ..errors import ConfigError, InfrastructureError, PolicyError, SimAssemblyError
 from ..policies import PolicyOptions, make_policy
 from ..sim.sensor import IDEAL, SensorModel
 from ..tasks import TaskSpec
+from ..tasks.refinement import RefinementConfig
 from .trial import TrialResult, failed_result, run_trial
 
 if TYPE_CHECKING:
@@ -78,7 +78,7 @@ class TrialJob:
     policy_options: PolicyOptions = ()
     video: VideoSpec | None = None
     sensor: SensorModel = IDEAL  # the depth cameras' model (sim/sensor.py)
-    outline_refinement: bool = True  # PlannerConfig.outline_refinement
+    outline_refinement: bool = True  # RefinementConfig.outline
 
 
 PolicyKey = tuple[str, PolicyOptions, str]  # spec, options, task (learned policies load per task)
@@ -108,7 +108,7 @@ def run_job(job: TrialJob, policies: dict[PolicyKey, Policy], on_tick: Callable 
     tick = ticks[0] if len(ticks) == 1 else (lambda scene: [f(scene) for f in ticks]) if ticks else None
     try:
         r = run_trial(task, policy, job.seed, split=job.split, on_tick=tick, policy_name=job.policy, sensor=job.sensor,
-                      planner_config=None if job.outline_refinement else PlannerConfig(outline_refinement=False))
+                      refinement_config=RefinementConfig(outline=job.outline_refinement))
     except KeyboardInterrupt:
         if video:
             video.close()

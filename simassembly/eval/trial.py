@@ -1,4 +1,10 @@
-"""One trial: scene -> scan -> predict -> plan -> execute -> settle -> check.
+"""One trial, stage by stage: build -> scan + predict -> refine -> plan -> execute -> settle -> check.
+
+* :func:`setup_trial` builds the scene at the seeded initial pose;
+* :func:`predict` scans it and asks the policy (an :class:`Estimate`: the prediction and the clouds it saw);
+* :func:`refine` holds the estimate to what the category and the cell promise (``tasks/refinement.py``:
+  the outline, then the placement prior), whatever the policy;
+* :func:`execute_prediction` runs the rest: plan (``control/planner.py``), execute, settle, check.
 
 Seeding (``simassembly/seeding.py``): trial ``seed`` picks the test shape
 ``test_seeds[seed % n_test]``, its initial pose and its scan; the policy is
@@ -24,6 +30,7 @@ from ..seeding import scan_rng, shape_seed_for_trial, trial_rng
 from ..sim.scene import Scene, build_scene
 from ..sim.sensor import IDEAL, SensorModel
 from ..tasks import TaskSpec
+from ..tasks.refinement import RefinedEstimate, RefinementConfig, RefinementInput, refine_estimate
 from .checks import CheckConfig, check_trial
 from .stages import Stage, trial_stage
 
@@ -53,6 +60,7 @@ class TrialResult:
     final_pose_a: list[list[float]] | None = None
     final_pose_b: list[list[float]] | None = None
     stage: str = Stage.NONE.value  # furthest stage reached (eval.stages.STAGES); "assembled" iff success
+    insertion: dict | None = None  # what a guarded insertion did (InsertionOutcome.to_json); None: none ran
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -88,7 +96,16 @@ class TrialSetup:
     pair: ObjectPair
     scene: Scene
     timings: dict[str, float] = field(default_factory=dict)
-    cloud_a: np.ndarray | None = None  # what the cameras saw of A (set by predict; (N, 3) world [m]), for the planner
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The predict stage's output: the policy's poses and the clouds it was given ((N, 3) world [m]; empty for
+    an oracle, which is handed the truth instead)."""
+
+    prediction: PosePrediction
+    cloud_a: np.ndarray
+    cloud_b: np.ndarray
 
 
 def setup_trial(task: TaskSpec, seed: int, split: str = "test") -> TrialSetup:
@@ -114,7 +131,7 @@ def _call_policy(what: str, fn: Callable[[], object]) -> object:
         raise PolicyError(f"{what} raised {type(exc).__name__}: {exc}") from exc
 
 
-def predict(setup: TrialSetup, policy: Policy, sensor: SensorModel = IDEAL) -> PosePrediction:
+def predict(setup: TrialSetup, policy: Policy, sensor: SensorModel = IDEAL) -> Estimate:
     """Scan + predict: only the oracles are handed the truth; every other policy gets the camera clouds alone,
     as ``sensor`` reports them (``sim/sensor.py``; the default is the exact render).
 
@@ -131,7 +148,6 @@ def predict(setup: TrialSetup, policy: Policy, sensor: SensorModel = IDEAL) -> P
         from ..sim.perception import CameraConfig, scan_clouds
 
         cloud_a, cloud_b = scan_clouds(setup.scene, CameraConfig(sensor=sensor), rng=scan_rng(setup.seed))
-    setup.cloud_a = cloud_a
     t2 = time.perf_counter()
     setup.timings["scan"] = t2 - t1
     pred = _call_policy("predict", lambda: policy.predict(cloud_a, cloud_b))
@@ -141,16 +157,26 @@ def predict(setup: TrialSetup, policy: Policy, sensor: SensorModel = IDEAL) -> P
         setup.timings["policy_server"] = server
     if not isinstance(pred, PosePrediction):
         raise PolicyError(f"predict returned a {type(pred).__name__}, not a PosePrediction")
-    return pred
+    return Estimate(pred, cloud_a, cloud_b)
 
 
-def execute_prediction(setup: TrialSetup, policy_name: str, pred: PosePrediction,
+def refine(setup: TrialSetup, estimate: Estimate, config: RefinementConfig | None = None) -> RefinedEstimate:
+    """The refine stage (``tasks/refinement.py``): the poses the planner plans with; records ``timings["refine"]``."""
+    t0 = time.perf_counter()
+    pred = estimate.prediction
+    refined = refine_estimate(setup.task, setup.pair, RefinementInput(pred.T_world_a, pred.T_world_b, estimate.cloud_a), config)
+    setup.timings["refine"] = time.perf_counter() - t0
+    return refined
+
+
+def execute_prediction(setup: TrialSetup, policy_name: str, estimate: Estimate,
                        planner_config: PlannerConfig | None = None, executor_config: ExecutorConfig | None = None,
-                       check_config: CheckConfig | None = None,
-                       on_tick: Callable[[Scene], None] | None = None) -> TrialResult:
-    """Plan with the predicted poses (and A's cloud from :func:`predict`, for the outline refinement), execute in
-    physics, settle and check. The result's ``pred_err_*`` are the policy's own errors, before any refinement."""
+                       check_config: CheckConfig | None = None, on_tick: Callable[[Scene], None] | None = None,
+                       refinement_config: RefinementConfig | None = None) -> TrialResult:
+    """Refine the estimate, plan with it, execute in physics, settle and check. The result's ``pred_err_*`` are
+    the policy's own errors, before the refinement."""
     task, pair, scene, timings = setup.task, setup.pair, setup.scene, setup.timings
+    pred = estimate.prediction
     truth = ground_truth(scene)
     ea = _pose_error(pred.T_world_a, truth.T_world_a, pair.symmetry_a, scene.center_a_local)
     eb = _pose_error(pred.T_world_b, truth.T_world_b, pair.symmetry_b, scene.center_b_local)
@@ -163,16 +189,17 @@ def execute_prediction(setup: TrialSetup, policy_name: str, pred: PosePrediction
                            timings=timings, final_pose_a=scene.pose_a().tolist(), final_pose_b=scene.pose_b().tolist(),
                            **pred_errs, **kw)
 
+    refined = refine(setup, estimate, refinement_config)
+    if refined.outline_turn is not None:
+        pred_errs["outline_turn_deg"] = refined.outline_turn_deg
     t2 = time.perf_counter()
     q_start = scene.data.qpos[scene.robot_ids.arm_qpos_adr].copy()
     try:
-        plan = plan_assembly(task, pair, pred.T_world_a, pred.T_world_b, q_start, planner_config, cloud_a=setup.cloud_a)
+        plan = plan_assembly(task, pair, refined.T_world_a, refined.T_world_b, q_start, planner_config)
     except PlanningError as exc:
         timings["plan"] = time.perf_counter() - t2
         return result(False, exc.reason, str(exc), stage=Stage.NONE.value)
     timings["plan"] = time.perf_counter() - t2
-    if plan.outline_turn is not None:
-        pred_errs["outline_turn_deg"] = math.degrees(plan.outline_turn)
 
     t3 = time.perf_counter()
     ex = Executor(scene, executor_config, on_tick=on_tick)
@@ -182,32 +209,33 @@ def execute_prediction(setup: TrialSetup, policy_name: str, pred: PosePrediction
         if bad:
             run.failure, run.detail = "unstable", f"{bad} while settling"
     timings["simulate"] = time.perf_counter() - t3
+    insertion = None if run.insertion is None else run.insertion.to_json()
     if run.failure is not None:
         stage = trial_stage(run.phases_done, checked=False)
-        detail = "; ".join(x for x in (run.detail, *run.notes) if x)  # what the insertion did explains most drops
-        return result(False, run.failure, detail, sim_time=ex.sim_time, stage=stage.value)
+        detail = "; ".join(str(x) for x in (run.detail, *run.notes) if x)  # what the insertion did explains most drops
+        return result(False, run.failure, detail, sim_time=ex.sim_time, stage=stage.value, insertion=insertion)
 
     t4 = time.perf_counter()
     chk = check_trial(scene, plan.grasp_width, check_config)
     timings["check"] = time.perf_counter() - t4
-    detail = "; ".join(x for x in (chk.detail, *run.notes) if x)
+    detail = "; ".join(str(x) for x in (chk.detail, *run.notes) if x)
     stage = trial_stage(run.phases_done, checked=True, check_failure=chk.failure, success=chk.success)
-    return result(chk.success, chk.failure, detail, sim_time=ex.sim_time, stage=stage.value)
+    return result(chk.success, chk.failure, detail, sim_time=ex.sim_time, stage=stage.value, insertion=insertion)
 
 
 def run_trial(task: TaskSpec, policy: Policy, seed: int, split: str = "test",
               planner_config: PlannerConfig | None = None, executor_config: ExecutorConfig | None = None,
               check_config: CheckConfig | None = None,
               on_tick: Callable[[Scene], None] | None = None, policy_name: str | None = None,
-              sensor: SensorModel = IDEAL) -> TrialResult:
-    """One whole trial: build, scan, predict, plan, execute, settle, check. A policy that fails ends the
+              sensor: SensorModel = IDEAL, refinement_config: RefinementConfig | None = None) -> TrialResult:
+    """One whole trial: build, scan, predict, refine, plan, execute, settle, check. A policy that fails ends the
     trial as ``policy_error`` (an infrastructure failure: runs exclude it from success rates).
     ``policy_name`` labels the result (default ``policy.name``; a run passes its policy spec); ``sensor`` is
     the depth cameras' model (``sim/sensor.py``)."""
     name = policy_name or policy.name
     setup = setup_trial(task, seed, split)
     try:
-        pred = predict(setup, policy, sensor)
+        estimate = predict(setup, policy, sensor)
     except PolicyError as exc:
         return failed_result(task, name, seed, split, "policy_error", str(exc), setup.timings)
-    return execute_prediction(setup, name, pred, planner_config, executor_config, check_config, on_tick)
+    return execute_prediction(setup, name, estimate, planner_config, executor_config, check_config, on_tick, refinement_config)

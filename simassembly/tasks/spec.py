@@ -58,7 +58,7 @@ class PhysicsSpec:
     noslip_iterations: int = 0  # > 0 stops held/inserted parts from creeping (costs step time)
 
 
-SEARCH_PATTERNS = ("spiral", "peck")  # how a guarded insertion searches (control/insertion.py)
+SEARCH_PATTERNS = ("spiral", "peck")  # how a guarded insertion searches (control/insertion/: the strategies registered as search patterns)
 
 
 @dataclass(frozen=True)
