@@ -30,7 +30,7 @@ from .tasks import get_task
 
 
 def reference_scan(scene, config=None, rng=None):
-    """The scan as it was before the shared offscreen context (docs/design.md, "Perception"): a new
+    """The scan as it was before the shared offscreen context (docs/guides/sensors.md, "Rendering the scan"): a new
     ``mujoco.Renderer`` for the scene's model, depth and then segmentation in two passes per camera, then
     perception's own back-projection, outlier filter and resampling (ideal sensor). The baseline of
     ``--baseline`` and the reference the tests compare the scan with."""

@@ -546,7 +546,7 @@ the test shapes; pose benchmark on {a.shapes} test shapes per task.
 
 ## Pose benchmark (test shapes)
 
-RMSE(T) of the object's centre, RMSE(R) over symmetry-aligned Euler angles (docs/design.md, "Learning"), Chamfer
+RMSE(T) of the object's centre, RMSE(R) over symmetry-aligned Euler angles (docs/guides/training.md, "The network"), Chamfer
 distance (CD, mean squared nearest distance both ways) between the cloud moved by the predicted and the
 true pose. Per-object (A, B) figures and latency are in `pose.csv`.
 

@@ -209,7 +209,7 @@ class PoseAssemblyEnv(gym.Env):
             obs = _Clouds(self.cam_cfg.n_points).observe(scanner, scan_rng(trial_seed))
         finally:
             scanner.close()
-        # the planner's outline refinement reads what the agent saw of A, as in a run (docs/design.md, "Outline refinement")
+        # the planner's outline refinement reads what the agent saw of A, as in a run (docs/design.md, "Estimate refinement")
         setup.cloud_a = obs["cloud_a"].astype(np.float64) if obs["visible_a"] else None
         self._setup = setup
         return obs, {"seed": trial_seed, "shape_seed": setup.shape_seed}

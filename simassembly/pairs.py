@@ -12,7 +12,7 @@ split), so ``python -m simassembly.run --pairs DIR`` runs them. ``inspect`` read
 folder of pairs), prints what was given and what was derived, and draws it (``<pair folder>/inspect.png`` unless
 ``--picture``). ``import-2by2`` reads the dataset's layout (``meshpairs/twobytwo.py``). ``roundtrip`` exports a
 split's pairs into a temporary folder, derives each back and compares the derived symmetry of A and B and the
-insertion axis with what the generator declared (one line per shape; exit 1 when any differs). See docs/design.md,
+insertion axis with what the generator declared (one line per shape; exit 1 when any differs). See docs/guides/own_objects.md,
 "Mesh pairs". Bad input exits 2 with nothing written.
 """
 

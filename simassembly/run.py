@@ -71,7 +71,7 @@ def parse_args(argv: list[str] | None) -> tuple[RunConfig, dict, str | None]:
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument("--task", help=f"one of: {', '.join(task_names())}")
     which.add_argument("--pairs", metavar="DIR", help="a folder of mesh pair folders instead of a task: trial seed s uses "
-                       "the pair folder test[s %% n] of the folders in sorted order (docs/design.md, \"Mesh pairs\")")
+                       "the pair folder test[s %% n] of the folders in sorted order (docs/guides/own_objects.md, \"Mesh pairs\")")
     p.add_argument("--policy", default="twobytwo",
                    help=f"one of: {', '.join(policy_choices())}; or package.module:Factory, or remote://HOST:PORT [twobytwo]")
     p.add_argument("--policy-opt", action="append", default=[], metavar="KEY=VALUE", help="a policy option (repeatable)")
@@ -83,7 +83,7 @@ def parse_args(argv: list[str] | None) -> tuple[RunConfig, dict, str | None]:
     p.add_argument("--sensor-noise-scale", type=float, default=1.0, metavar="K",
                    help="factor on every noise magnitude of --sensor, >= 0; 0 is the ideal sensor [1]")
     p.add_argument("--outline-refinement", default="on", choices=("on", "off"), help="turn A's estimate onto the sides of its outline seen from "
-                   "above, where the task's family promises one (docs/design.md, \"Outline refinement\"); off: plan "
+                   "above, where the task's family promises one (docs/design.md, \"Estimate refinement\"); off: plan "
                    "with the policy's estimate as given. One of on, off [on]")
     p.add_argument("--pose-noise", default=None, help="noisy-oracle error MM,DEG (= --policy-opt pose_noise=MM,DEG) [30,20]")
     p.add_argument("--checkpoint", default=None, help="learned policies: checkpoint file (= --policy-opt checkpoint=PATH) "

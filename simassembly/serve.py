@@ -1,4 +1,4 @@
-"""The policy server: serve one policy to ``--policy remote://HOST:PORT`` runs (docs/design.md, "Policies").
+"""The policy server: serve one policy to ``--policy remote://HOST:PORT`` runs (docs/guides/serving.md).
 
     python -m simassembly.serve --policy twobytwo [--port 8765] [--policy-opt KEY=VALUE ...] [--task NAME ...]
         [--host 127.0.0.1] [--allow-remote --token TOKEN] [--verbose]

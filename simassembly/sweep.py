@@ -1,4 +1,4 @@
-"""Tolerance curves: success of each task against a controlled pose error (docs/design.md, "Tolerance curves").
+"""Tolerance curves: success of each task against a controlled pose error (docs/guides/evaluation.md, "Tolerance curves").
 
     python -m simassembly.sweep --task T [--task T2 ...] --pose-noise 0,2,5,10,20 [--rotation-noise 0,2,5,10,20]
         --trials N [--seed S] [--workers K] [--out DIR] [--data DIR] [--shapes 20] [--fresh]
@@ -10,7 +10,7 @@ placement relative to B is off by exactly the level (``eval/sweep.py``). DIR (de
 gets ``<task>.csv``, ``<task>.png``, ``<task>.json`` (the trials) and ``summary.md``: the 50% points and the
 learned ``twobytwo`` policy's comparable errors, from the pose benchmark's test data in ``--data``.
 
-A sensor-noise curve instead (docs/design.md, "Sensor-noise curves"; ``eval/sensor_sweep.py``):
+A sensor-noise curve instead (docs/guides/evaluation.md, "Sensor-noise curves"; ``eval/sensor_sweep.py``):
 
     python -m simassembly.sweep --task T [--task T2 ...] --sensor-noise 0,0.5,1,2 [--sensor realistic]
         [--policy twobytwo] [--policy-opt KEY=VALUE ...] [--checkpoint-dir DIR] --trials N [--seed S]

@@ -470,7 +470,7 @@ Trained by `{train_command(cfg, out_dir or path.parent, info.get("data_dir"))}`.
   clouds from a trial scene). {info['n_train_samples']} training samples, {info['n_val_samples']} held out
   (the last {cfg.val_frac:.0%} of the train shapes).
 - Camera clouds scanned with the depth-sensor model {_sensor_text(info)} (`python -m simassembly.dataset
-  --sensor ...`; docs/design.md, "Depth sensor model").
+  --sensor ...`; docs/guides/sensors.md, "Depth sensor model").
 - Loss: {m['lambda_trans']:g} x L1(offset [m]) + {m['lambda_rot']:g} x geodesic [rad], minimised over symmetry.
   Adam lr {cfg.lr:g} with cosine decay over the budget ({budget}), batch {cfg.batch}, fresh random rotation
   and point subset per sample per step.

@@ -104,7 +104,7 @@ def hex_nut_and_bolt() -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
 def l_block_and_pocket() -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
     """An L-shaped block (arms 40 and 15 mm long, 20 mm wide, 35 mm tall: no symmetry) 12 mm deep in a matching pocket
     off the centre of a plate (1 mm clearance); it comes out along +z. Not in the trial tests: an asymmetric part with
-    few grasps may find no IK path to the place from some start yaws (docs/design.md, "Mesh pairs", limits)."""
+    few grasps may find no IK path to the place from some start yaws (docs/guides/own_objects.md, "Limits")."""
     def ell(lo: float, hi: float, grow: float) -> trimesh.Trimesh:
         return _union([_box([0.010 - grow, -0.005 - grow, lo], [0.050 + grow, 0.015 + grow, hi]),
                        _box([0.010 - grow, 0.014, lo], [0.030 + grow, 0.030 + grow, hi])])

@@ -1,4 +1,4 @@
-"""Policies from outside the package (docs/design.md, "Adding a policy").
+"""Policies from outside the package (docs/guides/own_policy.md, "Adding a policy").
 
 The template in ``examples/template_policy`` is evaluated the way a researcher's package would be:
 by module path (the folder on ``sys.path``) and by entry point (a distribution's metadata on

@@ -1,6 +1,6 @@
 """The 2F-85's grasp rules on parts built here from trimesh primitives: the pads' face and the fingertips' reach at a
 grasp's opening (the fingers swing on an arc), the per-sample contact-normal test, and the lever arm of the loads A
-meets in the hand (docs/design.md, "Mesh pairs", step 9)."""
+meets in the hand (docs/guides/own_objects.md, "Grasps")."""
 
 import math
 

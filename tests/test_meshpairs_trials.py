@@ -37,7 +37,7 @@ pytestmark = pytest.mark.slow
 FIXTURES = {"jar_and_lid": jar_and_lid, "ring_and_post": ring_and_post, "tile_and_recess": tile_and_recess,
             "square_peg_and_block": square_peg_and_block, "tall_pin_and_block": tall_pin_and_block,
             "small_cap_and_pin": small_cap_and_pin, "hex_nut_and_bolt": hex_nut_and_bolt}
-ROUND_TRIP_SHAPES = 1  # test shapes per task here; the full measurement is in the design doc ("Mesh pairs")
+ROUND_TRIP_SHAPES = 1  # test shapes per task here; the full measurement is in docs/notes/mesh_pairs.md
 
 
 @pytest.fixture(scope="module")

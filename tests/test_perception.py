@@ -90,7 +90,7 @@ def test_check_fails_for_a_surface_turned_10_deg():
 
 # ----------------------------------------------------------------------------- how the scan is rendered
 # One offscreen context for the process, one pass per camera, geoms that cannot cover A or B skipped
-# (simassembly/sim/offscreen.py, docs/design.md "Perception"): the clouds must be those of the scan as it was
+# (simassembly/sim/offscreen.py, docs/guides/sensors.md, "Rendering the scan"): the clouds must be those of the scan as it was
 # before (bench_trial.reference_scan: a fresh mujoco.Renderer per model, depth and segmentation in two passes).
 
 

@@ -2,7 +2,7 @@
 
 Front ends call :func:`check_backend` with the rest of their argument checks (bad values exit 2
 before any work), then :func:`open_pool` once, and hand the pool to every ``execute_jobs`` call
-of the command (docs/design.md, "Evaluation runs").
+of the command (docs/guides/ray.md, "Pools").
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Pose metrics as the 2BY2 / SE(3)-Assembly anchors compute them (docs/design.md, "Learning"), symmetry-aware.
+"""Pose metrics as the 2BY2 / SE(3)-Assembly anchors compute them (docs/guides/training.md, "The network"), symmetry-aware.
 
 A prediction and its ground truth are each ``M = T_canonical_observed`` (4x4).
 Errors are taken where the network works, at the observed cloud's centroid

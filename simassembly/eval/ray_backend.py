@@ -1,4 +1,4 @@
-"""Trials on Ray (docs/design.md, "Running on Ray"): one actor per worker, each keeping its caches.
+"""Trials on Ray (docs/guides/ray.md, "Running on Ray"): one actor per worker, each keeping its caches.
 
 :class:`RayPool` has the interface of ``eval.runner.LocalPool``. Each actor is a long-lived Ray
 worker process that runs :func:`eval.runner.run_job` with its own policy cache, so the compiled IK

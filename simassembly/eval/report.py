@@ -13,7 +13,7 @@
 
 The page needs no network: CSS and the chart are inline, and each video and thumbnail is copied under
 ``<dir>/media/`` and linked relatively, so the folder can be moved or archived whole. Every text that
-comes from a results file (task names, policy specs, details) is HTML-escaped. See docs/design.md,
+comes from a results file (task names, policy specs, details) is HTML-escaped. See docs/guides/evaluation.md,
 "Reports".
 """
 

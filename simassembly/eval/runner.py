@@ -179,7 +179,7 @@ def _close_all(policies: dict[PolicyKey, Policy]) -> None:
 
 
 class TrialPool(Protocol):
-    """Where trials run (docs/design.md, "Evaluation runs"): :class:`LocalPool` or ``eval.ray_backend.RayPool``.
+    """Where trials run (docs/guides/ray.md, "Pools"): :class:`LocalPool` or ``eval.ray_backend.RayPool``.
 
     A pool is started once per command and kept for all its jobs (compare and regress pass every row
     through one pool), so each worker imports once and keeps its caches: the compiled IK model, the

@@ -1,4 +1,4 @@
-"""Sensor-noise curves: a policy's success against the depth sensor's noise, per task (docs/design.md,
+"""Sensor-noise curves: a policy's success against the depth sensor's noise, per task (docs/guides/evaluation.md,
 "Sensor-noise curves").
 
 A *level* is a noise scale K >= 0 on one sensor preset (``sim/sensor.py``): the trial's depth cameras
@@ -500,7 +500,7 @@ def summary_markdown(cfg: SensorSweepConfig, per_task: dict[str, tuple[list[Scal
                      "use a fresh --out for another model.")
     refined = [name for name, (_, s) in per_task.items() if "outline_refinement" in s.key]
     if refined:
-        notes.append(f"- The planner's outline refinement (docs/design.md, \"Outline refinement\") acts on {', '.join(refined)}: "
+        notes.append(f"- The planner's outline refinement (docs/design.md, \"Estimate refinement\") acts on {', '.join(refined)}: "
                      "the estimate errors above are the policy's own, before it turns A.")
     if notes:
         lines += ["", *notes]

@@ -1,4 +1,4 @@
-"""Tolerance curves: success against a controlled pose error, per task (docs/design.md, "Tolerance curves").
+"""Tolerance curves: success against a controlled pose error, per task (docs/guides/evaluation.md, "Tolerance curves").
 
 A *level* is one error size on one axis: a translation of ``level`` mm (rotation 0) or a rotation of
 ``level`` degrees (translation 0). Each level runs the same N seeded trials (seeds S..S+N-1) of the

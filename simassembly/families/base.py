@@ -1,6 +1,6 @@
 """A task family's interface (:class:`Family`) and what its generator produces (:class:`ObjectPair`).
 
-A family is one module in this package (docs/design.md, "Task families"): a :class:`Family`
+A family is one module in this package (docs/guides/own_objects.md, "Task families"): a :class:`Family`
 subclass decorated with :func:`simassembly.families.register_family`, holding
 
 * ``shape_keys``: its generator's parameter names, in the order they are drawn (their ranges come
@@ -102,7 +102,7 @@ class PlanOutline:
     """What a family's A looks like from above, in every rest pose: a rectangle whose sides run along canonical axes.
 
     Category-level knowledge, as a symmetry is: it holds for every shape the task's ranges can draw, and a pose
-    policy may use it with nothing but the clouds (docs/design.md, "Outline refinement").
+    policy may use it with nothing but the clouds (docs/design.md, "Estimate refinement").
 
     ``side_axis``: the canonical axis (0, 1, 2 for x, y, z) that lies horizontal in every rest pose, along one
     pair of the rectangle's sides. ``side_is_long``: that side is never the shorter one, so a footprint seen

@@ -1,4 +1,4 @@
-"""Mesh pairs: object pairs read from mesh files, every robot annotation derived (docs/design.md, "Mesh pairs").
+"""Mesh pairs: object pairs read from mesh files, every robot annotation derived (docs/guides/own_objects.md, "Mesh pairs").
 
 A mesh pair's shapes are not generated: they come from a pair folder (A's and B's meshes in the assembled
 pose, an optional ``pair.toml``), read and annotated by :mod:`simassembly.meshpairs`, and a mesh task's

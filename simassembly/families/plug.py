@@ -39,7 +39,7 @@ and at a height that puts the pads' lowest point 5 mm above the body's bottom;
 width = body width. Behind the middle because the hand is what comes nearest
 the wall: at a grasp on the middle the gripper clears the wall by about 8 mm
 at the seat, so a plug that sits a few mm farther back in the hand than
-estimated cannot be pushed home (docs/design.md, "Control").
+estimated cannot be pushed home (docs/notes/insertion.md, "The plug's grasp and the wall").
 Rest pose: the plug on the table as oriented canonically (body bottom on
 z=0, pins horizontal in the air), no stand.
 

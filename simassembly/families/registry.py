@@ -2,7 +2,7 @@
 
 :func:`register_family` is the decorator a family class wears where it is defined (ManiSkill's
 ``register_env`` pattern); :func:`get_family` imports this package's modules once, so a new
-``families/<name>.py`` is found with no edit anywhere else (docs/design.md, "Adding a family").
+``families/<name>.py`` is found with no edit anywhere else (docs/guides/own_objects.md, "Adding a family").
 Registration checks the class: a name, unique shape keys, ``Features`` and ``Criteria``
 dataclasses, and both methods implemented.
 """

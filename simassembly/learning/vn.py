@@ -4,7 +4,7 @@ A VN feature is a set of C 3-vectors per element, stored as ``[..., 3, C]``
 (points: ``[B, N, 3, C]``; edges: ``[B, N, k, 3, C]``; global: ``[B, 3, C]``).
 A rotation R acts on the ``3`` axis: ``x -> R @ x``. Channel mixing is an
 ``nn.Linear(C_in, C_out, bias=False)`` over the contiguous last dimension,
-which is what makes this layout fast on CPU (docs/design.md, "Learning"). Norms are written
+which is what makes this layout fast on CPU (docs/guides/training.md, "The network"). Norms are written
 ``((x*x).sum(-2) + eps).sqrt()``: ``torch.norm(dim=...)`` dominated run time.
 
 Every layer here is rotation equivariant (invariant for :class:`VNStdFeature`'s

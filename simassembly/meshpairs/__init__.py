@@ -1,4 +1,4 @@
-"""Mesh pairs: object pairs brought as mesh files, every robot annotation derived (docs/design.md, "Mesh pairs").
+"""Mesh pairs: object pairs brought as mesh files, every robot annotation derived (docs/guides/own_objects.md, "Mesh pairs").
 
 A *pair folder* holds A's and B's meshes in the assembled pose (``partA*``/``partB*`` or ``a.*``/``b.*``; OBJ,
 STL, PLY or GLB) and an optional ``pair.toml`` (``config.py``). :func:`~.pair.load_pair` turns it into an

@@ -1,6 +1,6 @@
 """A pair folder's optional ``pair.toml``: what the user gives instead of letting it be derived, validated completely.
 
-Every key is optional (docs/design.md, "Mesh pairs")::
+Every key is optional (docs/guides/own_objects.md, "Mesh pairs")::
 
     unit = "mm"                  # m | cm | mm | in: the mesh files' unit (default m), or
     scale = 0.001                # the factor from file units to metres (not both)

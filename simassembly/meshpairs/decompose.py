@@ -1,7 +1,7 @@
 """A part's convex collision pieces, exact where the shape allows, checked against the fit with its partner.
 
 MuJoCo collides each mesh geom as its convex hull, so a concave part needs convex pieces
-(docs/design.md, "Task families"). For a mesh pair there are no generator pieces, and the fit between
+(docs/guides/own_objects.md, "Task families"). For a mesh pair there are no generator pieces, and the fit between
 A and B (a plug's pins in 0.3 mm holes) is tighter than CoACD's hulls are accurate, so
 :func:`collision_pieces` tries, in order:
 

@@ -1,4 +1,4 @@
-"""Antipodal grasps of the 2F-85 on A, found from A's mesh (docs/design.md, "Mesh pairs").
+"""Antipodal grasps of the 2F-85 on A, found from A's mesh (docs/guides/own_objects.md, "Grasps").
 
 For each TCP orientation (closing line y over a hemisphere of directions, approach z turned about it),
 A's dense surface samples are binned on a grid in the TCP's (x, z) plane; per cell the extreme y of the

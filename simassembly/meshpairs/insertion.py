@@ -1,4 +1,4 @@
-"""The direction in which A comes out of B, found from the parts' convex pieces (docs/design.md, "Mesh pairs").
+"""The direction in which A comes out of B, found from the parts' convex pieces (docs/guides/own_objects.md, "Mesh pairs").
 
 For convex pieces A_i of A and B_j of B, A moved by a translation t meets B_j exactly when t lies in the
 Minkowski difference M_ij = B_j - A_i, a convex polytope (the hull of the vertex differences). So A

@@ -1,6 +1,6 @@
 """A pair folder's files: which mesh is A and which is B, and reading a mesh file into one triangle mesh.
 
-Part files (docs/design.md, "Mesh pairs"): A's mesh is named ``partA*`` or ``a.*`` and B's ``partB*``
+Part files (docs/guides/own_objects.md, "Mesh pairs"): A's mesh is named ``partA*`` or ``a.*`` and B's ``partB*``
 or ``b.*`` (case-insensitive), with one of :data:`MESH_SUFFIXES`; both are in the assembled pose and
 the same units. ``partA_new.obj`` (the 2BY2 dataset's name) matches ``partA*``.
 """

@@ -1,6 +1,6 @@
 """A pair folder read into an :class:`~simassembly.families.base.ObjectPair`, every annotation not given derived.
 
-:func:`load_pair` runs, in order (docs/design.md, "Mesh pairs"): find and read the part files
+:func:`load_pair` runs, in order (docs/guides/own_objects.md, "Mesh pairs"): find and read the part files
 (``meshio``), read ``pair.toml`` (``config``), scale to metres and check the size (``units``), repair
 each mesh into a closed solid (``repair``), refuse parts that interpenetrate, mass properties
 (``massprops``), convex collision pieces (``decompose``), each part's symmetry (``symmetry``), the

@@ -1,4 +1,4 @@
-"""Make a part's mesh a closed solid, or refuse it with the reason (docs/design.md, "Mesh pairs").
+"""Make a part's mesh a closed solid, or refuse it with the reason (docs/guides/own_objects.md, "Mesh pairs").
 
 Small defects are repaired, in this order, each noted: duplicate vertices merged (STL files store
 every triangle's own corners), degenerate and duplicate triangles dropped, small holes filled,

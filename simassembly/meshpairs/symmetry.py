@@ -1,4 +1,4 @@
-"""A part's proper-rotation symmetry, found from its mesh (docs/design.md, "Mesh pairs").
+"""A part's proper-rotation symmetry, found from its mesh (docs/guides/own_objects.md, "Mesh pairs").
 
 Every rotation symmetry of a solid fixes its centre of mass, so candidate axes pass through it: the
 inertia's principal axes (a symmetry axis of order >= 3 is the one whose moment differs from the two

@@ -74,7 +74,7 @@ class GroundTruth:
 
 
 class Policy(abc.ABC):
-    """A pose policy: the API an outside model implements (docs/design.md, "Adding a policy").
+    """A pose policy: the API an outside model implements (docs/guides/own_policy.md, "Adding a policy").
 
     Inputs of :meth:`predict`: ``cloud_a``, ``cloud_b``, float64 arrays of shape (N, 3), the points the
     scene's depth cameras saw of A and of B, in the world frame [m] (tabletop z = 0, robot base at the

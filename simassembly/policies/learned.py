@@ -100,7 +100,7 @@ class LearnedPosePolicy(Policy):
             raise ConfigError(f"task={task!r}: expected a task name")
         import torch
 
-        torch.set_num_threads(int(threads))  # 1 thread beats 2 on these shared CPUs (docs/design.md, "Learning")
+        torch.set_num_threads(int(threads))  # 1 thread beats 2 on these shared CPUs (docs/guides/training.md, "The network")
         self.name = name
         self.path = checkpoint_path(task, checkpoint, checkpoint_dir(name))
         from ..learning.checkpoints import checkpoint_tasks, network_kind, read_checkpoint

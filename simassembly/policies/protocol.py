@@ -1,4 +1,4 @@
-"""The policy server's wire protocol, and the server that speaks it (docs/design.md, "Policies").
+"""The policy server's wire protocol, and the server that speaks it (docs/guides/serving.md).
 
 A model with its own environment or GPU runs ``python -m simassembly.serve``; the suite reaches it as
 ``--policy remote://HOST:PORT`` (:mod:`.remote`). Why WebSockets carrying msgpack:

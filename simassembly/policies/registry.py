@@ -1,6 +1,6 @@
 """Policies by spec: a built-in name, an installed plugin, a ``module:Factory`` path or a remote server.
 
-A *policy spec* (``--policy``) is one of (docs/design.md, "Adding a policy"):
+A *policy spec* (``--policy``) is one of (docs/guides/own_policy.md, "Adding a policy"):
 
 * a built-in name (:data:`BUILTIN_NAMES`: the oracles and every learned checkpoint folder);
 * the name of an entry point in the group ``simassembly.policies`` of an installed package;

@@ -1,4 +1,4 @@
-"""A policy served by another process or machine: ``--policy remote://HOST:PORT`` (docs/design.md, "Policies").
+"""A policy served by another process or machine: ``--policy remote://HOST:PORT`` (docs/guides/serving.md).
 
 The model runs in its own environment behind ``python -m simassembly.serve`` and
 :class:`RemotePolicy` forwards ``reseed`` and ``predict`` to it over :mod:`.protocol`. Making one

@@ -2,8 +2,8 @@
 
 ``mujoco.Renderer`` makes a GL context and an ``MjrContext`` per model, and the MjrContext uploads every
 mesh and texture of its model: about 0.2 s for a trial scene, whose robot alone has ~130k visual
-triangles. Trial scenes differ from one another only in the pair's meshes (docs/design.md,
-"Perception"). So the process keeps one GL context and one MjrContext (:class:`OffscreenContext`), and
+triangles. Trial scenes differ from one another only in the pair's meshes (docs/guides/sensors.md,
+"Rendering the scan"). So the process keeps one GL context and one MjrContext (:class:`OffscreenContext`), and
 before a model is drawn the context is made to hold exactly that model's data:
 
 * each mesh slot whose data (vertices, normals, texture coordinates, faces, convex hull) are not

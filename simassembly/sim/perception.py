@@ -104,8 +104,8 @@ _MAX_RENDERERS = 2  # models kept ready (a trial's scene, and the one before); t
 def shared_renderer(model: mujoco.MjModel, height: int, width: int) -> DepthSegmentationRenderer:
     """The renderer of ``model`` at ``width`` x ``height`` [px], made on first use and kept for later scans.
 
-    Every model is drawn in the process's one offscreen context (:mod:`.offscreen`, docs/design.md,
-    "Perception"), which re-uploads only the meshes a new model does not share with the last one. The last
+    Every model is drawn in the process's one offscreen context (:mod:`.offscreen`, docs/guides/sensors.md,
+    "Rendering the scan"), which re-uploads only the meshes a new model does not share with the last one. The last
     :data:`_MAX_RENDERERS` renderers are kept; :func:`release_renderers` drops them and frees the context.
     Raises :class:`~simassembly.errors.InfrastructureError` when the context cannot start."""
     key = (id(model), height, width)
@@ -152,7 +152,7 @@ class Scanner:
         """Fused world-frame points of A and B from every camera, before filtering and resampling."""
         s, r, cfg = self.scene, self.renderer, self.cfg
         # the ideal sensor reads only the objects' pixels, so geoms that cannot cover them need not be drawn;
-        # any other sensor reads neighbouring pixels too and gets the whole image (docs/design.md, "Perception")
+        # any other sensor reads neighbouring pixels too and gets the whole image (docs/guides/sensors.md, "Rendering the scan")
         targets = np.concatenate([s.a_geoms, s.b_geoms]) if cfg.sensor.is_ideal else None
         refine = cfg.registration is not None and not cfg.sensor.is_ideal
         if refine:

@@ -1,7 +1,7 @@
 """Extrinsic refinement: each camera's believed pose corrected against the workcell the robot knows.
 
 A real cell's camera extrinsics are calibrated once and drift by millimetres; fused views of a small part
-then disagree by more than the part's features (docs/design.md, "Perception", "Extrinsic refinement").
+then disagree by more than the part's features (docs/guides/sensors.md, "Extrinsic refinement").
 Before a scan's object pixels become points, each camera's believed pose is refined by registering what
 that camera sees of the *known* workcell -- the robot at its known joint angles (its own meshes, from
 its own model), the table and the wall -- to that workcell's surface, with trimmed point-to-plane ICP.

@@ -1,6 +1,6 @@
 """The depth sensor: what a real RGB-D camera would report instead of a camera's true depth image.
 
-The one home of the sensor model (docs/design.md, "Perception"). :class:`SensorModel` turns a rendered
+The one home of the sensor model (docs/guides/sensors.md, "Depth sensor model"). :class:`SensorModel` turns a rendered
 z-depth image [m] into a measured one plus a validity mask, and draws each camera's extrinsic
 calibration error. Its components, each a field with its unit:
 

@@ -1,7 +1,7 @@
 """Tasks: ``<name>.toml`` files read into frozen :class:`TaskSpec`\\ s, and the registry of tasks by name.
 
 A task file declares its family and the family's shape-parameter ranges, the train/test split of
-shape seeds, the initial-pose ranges and the success tolerances (docs/design.md, "Task files").
+shape seeds, the initial-pose ranges and the success tolerances (docs/guides/own_objects.md, "Task files").
 The folder is ``$SIMASSEMBLY_TASKS_DIR`` if set, else the task files shipped in the package; a
 new ``<name>.toml`` there is a new task. :func:`get_task` validates the file completely and
 reads it once per process (an edit mid-run does not change the run; a run hands its spec, not

@@ -117,7 +117,7 @@ def hold_to_placement(task: TaskSpec, pair: ObjectPair, T_world_a_est: np.ndarra
     plane), and A's centre at its rest pose's height when that rest pose lies on the table; on a stand (a rack
     the planner does not model) A keeps its estimated height. What is left of the error (the turn about the
     support's normal, the position along the support) is the policy's. A robot knows its table, its wall and its
-    parts' stable poses without looking; docs/design.md, "Control", "Placement prior"."""
+    parts' stable poses without looking; docs/design.md, "Estimate refinement"."""
     syms_a = pair.symmetry_a.elements(n_continuous)
     rests = [(rp, S) for rp in pair.rest_poses for S in syms_a]
     R_a, i_a = _nearest_turn(T_world_a_est[:3, :3], [rp.T_support_a[:3, :3] @ S for rp, S in rests], _WORLD_Z)

@@ -1,4 +1,4 @@
-"""Read and validate one task file, completely, before anything runs (docs/design.md, "Task files").
+"""Read and validate one task file, completely, before anything runs (docs/guides/own_objects.md, "Task files").
 
 Every value is checked for its type (no booleans for numbers), finiteness, sign and ``lo <= hi``;
 every key must be known (the message lists the valid ones); the family must be registered and the
@@ -194,7 +194,7 @@ def parse_task(text: str, path: Path) -> TaskSpec:
     )
 
 
-# ----------------------------------------------------------------------------- mesh tasks (docs/design.md, "Mesh pairs")
+# ----------------------------------------------------------------------------- mesh tasks (docs/guides/own_objects.md, "Mesh pairs")
 MESH_TOP_KEYS = ("name", "description", "family", "mount", "pairs", "split", "initial_pose", "success", "physics", "insertion")
 PAIRS_FILE = "pairs.toml"  # a folder of pair folders' own task settings (every key of a mesh task file but pairs, family)
 DEFAULT_MESH_SUCCESS = {"max_translation_mm": 10.0, "max_rotation_deg": 10.0, "settle_s": 1.0, "seat_tolerance_mm": 4.0,

@@ -2,11 +2,11 @@
 
 A family may promise what its A looks like from above in every rest pose on the table
 (:class:`~simassembly.families.base.PlanOutline`: a rectangle with sides along canonical axes, e.g. the plug's
-body). A policy that misreads A's turn on the table (docs/design.md, "What `realistic` costs the plug") then meets
+body). A policy that misreads A's turn on the table (docs/notes/realistic_sensor.md, "What `realistic` costs the plug") then meets
 a check in the cloud itself: the sides of the smallest rectangle around the cloud's plan view fix the turn to a
 degree or two, up to the rectangle's own symmetry, and the policy's estimate picks among those few directions.
 The planner applies it to every policy's estimate before the placement prior (``PlannerConfig.outline_refinement``),
-with nothing but A's observed cloud and the family's category-level promise (docs/design.md, "Outline refinement").
+with nothing but A's observed cloud and the family's category-level promise (docs/design.md, "Estimate refinement").
 """
 
 from __future__ import annotations
@@ -144,7 +144,7 @@ def refine_by_outline(cloud_a: np.ndarray, T_world_a: np.ndarray, outline: PlanO
     :data:`MAX_SIDE_TILT` from horizontal.
 
     The turn is about the cloud's centroid because a network's translation is tied to the cloud's middle: the
-    plug network's estimate errs by a turn about that vertical (docs/design.md, "Outline refinement").
+    plug network's estimate errs by a turn about that vertical (docs/notes/outline_refinement.md).
     """
     T = np.array(T_world_a, dtype=np.float64)
     cloud = np.asarray(cloud_a, dtype=np.float64)

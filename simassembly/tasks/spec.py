@@ -66,7 +66,7 @@ class InsertionSpec:
     """How A goes in. ``search_radius`` 0: the planned straight line, stiff. > 0: a compliant, guarded
     insertion that, when A meets B short of the estimated seat, searches the plane normal to the
     insertion axis out to ``search_radius`` [m] until A drops in: the search a real arm runs when the
-    fit is tighter than its pose estimate (docs/design.md, "Control"). ``search_pattern``:
+    fit is tighter than its pose estimate (docs/design.md, "Insertion"). ``search_pattern``:
 
     * ``spiral`` (pins in holes): slides A over B's face along an Archimedean spiral of pitch
       ``search_pitch`` [m], pressing lightly, until the tips drop in;
@@ -118,7 +118,7 @@ class TaskSpec:
     insertion: InsertionSpec = field(default_factory=InsertionSpec)
     path: Path | None = None
     sha256: str | None = None  # of the file's bytes as read: a resumed run checks it has not changed
-    pairs: PairSource | None = None  # a mesh task's pair folders (docs/design.md, "Mesh pairs"); None: generated pairs
+    pairs: PairSource | None = None  # a mesh task's pair folders (docs/guides/own_objects.md, "Mesh pairs"); None: generated pairs
 
     def make_pair(self, shape_seed: int) -> ObjectPair:
         """The pair of this task's family for ``shape_seed``, its shape drawn from ``shape_ranges``; for a mesh task,
