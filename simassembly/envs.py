@@ -209,7 +209,7 @@ class PoseAssemblyEnv(gym.Env):
             obs = _Clouds(self.cam_cfg.n_points).observe(scanner, scan_rng(trial_seed))
         finally:
             scanner.close()
-        # the refine stage's outline reads what the agent saw of A, as in a run (tasks/refinement.py)
+        # the refine stage's outline reads what the agent saw of A, as in a run (docs/design.md, "Estimate refinement")
         self._cloud_a = obs["cloud_a"].astype(np.float64) if obs["visible_a"] else np.zeros((0, 3))
         self._setup = setup
         return obs, {"seed": trial_seed, "shape_seed": setup.shape_seed}
