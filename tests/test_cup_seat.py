@@ -1,5 +1,5 @@
 """The cup's compliant, guarded place: the lid is lowered under force guard and pecked over a spiral
-until its lip drops inside the rim (control/insertion.py, ``search_pattern = "peck"``)."""
+until its lip drops inside the rim (control/insertion/peck.py, ``search_pattern = "peck"``)."""
 
 from __future__ import annotations
 

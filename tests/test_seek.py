@@ -1,4 +1,4 @@
-"""The seek past the estimated seat (control/insertion.py, ``[insertion] seek_depth_mm``): A goes on under force
+"""The seek past the estimated seat (control/insertion/seek.py, ``[insertion] seek_depth_mm``): A goes on under force
 guard until it touches, never farther than the fingers clear B, and the task file's key is validated."""
 
 from __future__ import annotations
