@@ -1,10 +1,24 @@
-"""The registry of task families: every module of this package that defines one registers it itself.
+"""The registry of task families: the modules of this package, and the families installed packages add.
 
 :func:`register_family` is the decorator a family class wears where it is defined (ManiSkill's
 ``register_env`` pattern); :func:`get_family` imports this package's modules once, so a new
 ``families/<name>.py`` is found with no edit anywhere else (docs/design.md, "Adding a family").
 Registration checks the class: a name, unique shape keys, ``Features`` and ``Criteria``
 dataclasses, and both methods implemented.
+
+A family from outside the package is an entry point of the group ``simassembly.families``
+(:data:`ENTRY_POINT_GROUP`) whose name is the family's name and whose value is its :class:`Family`
+subclass, ``module:Class``::
+
+    [project.entry-points."simassembly.families"]
+    widget = "widget_pkg.family:Widget"     # Widget.name == "widget"
+
+It is imported when its name is first looked up and registered as a built-in is (decorating the class
+with :func:`register_family` as well does no harm). A plugin that does not import, names something
+other than a Family subclass of that name, fails registration's checks or takes a built-in's name is a
+:class:`ConfigError` naming its entry point and distribution, at every lookup of its name; the family
+it would have replaced is not used meanwhile. Its task files come through ``simassembly.tasks``
+(:mod:`simassembly.tasks`).
 """
 
 from __future__ import annotations
@@ -16,10 +30,12 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from .. import plugins
 from ..errors import ConfigError, UnknownNameError
 from ..hardware import GRIPPER_MAX_OPENING
 from .base import Family, ObjectPair
 
+ENTRY_POINT_GROUP = plugins.FAMILIES_GROUP
 _FAMILIES: dict[str, Family] = {}
 _HELPER_MODULES = frozenset({"base", "collision", "primitives", "registry"})  # modules that define no family
 _discovered = False
@@ -58,16 +74,47 @@ def _discover() -> None:
     _discovered = True
 
 
+def _is_builtin(name: str) -> bool:
+    return name in _FAMILIES and type(_FAMILIES[name]).__module__.startswith(__name__.rsplit(".", 1)[0] + ".")
+
+
+def _load_plugin(name: str) -> Family:
+    """The family of the installed entry point ``name``, imported and registered on first use."""
+    ep = plugins.single("family", name, plugins.entry_points(ENTRY_POINT_GROUP)[name])
+    if _is_builtin(name):
+        raise ConfigError(f"family {name!r}: {plugins.describe(ep)} takes the name of the built-in family of "
+                          f"{type(_FAMILIES[name]).__module__}; the plugin must name its family otherwise")
+    if name in _FAMILIES and _FAMILIES[name].__class__.__module__ == ep.module:
+        return _FAMILIES[name]
+
+    def check(obj: object) -> str | None:
+        if not (isinstance(obj, type) and issubclass(obj, Family)):
+            return f"names a {type(obj).__name__}, not a simassembly.families.Family subclass (expected module:Class)"
+        if getattr(obj, "name", None) != name:
+            return f"names {obj.__qualname__}, whose name is {getattr(obj, 'name', None)!r}: the entry point's name must be the family's"
+        return None
+
+    cls = plugins.load("family", ep, check)
+    try:
+        register_family(cls)  # type: ignore[arg-type]
+    except ConfigError as exc:
+        raise ConfigError(f"family {name!r}: {plugins.describe(ep)} does not register: {exc}") from None
+    return _FAMILIES[name]
+
+
 def family_names() -> list[str]:
+    """Every family: the package's and the installed plugins' (these by their entry points' names, not imported)."""
     _discover()
-    return sorted(_FAMILIES)
+    return sorted(set(_FAMILIES) | set(plugins.entry_points(ENTRY_POINT_GROUP)))
 
 
 def get_family(name: str) -> Family:
-    """The family registered as ``name``; an unknown name lists the valid ones."""
+    """The family registered as ``name`` (a plugin's is imported now); an unknown name lists the valid ones."""
     _discover()
+    if name in plugins.entry_points(ENTRY_POINT_GROUP):
+        return _load_plugin(name)
     if name not in _FAMILIES:
-        raise UnknownNameError("family", name, _FAMILIES)
+        raise UnknownNameError("family", name, family_names())
     return _FAMILIES[name]
 
 
