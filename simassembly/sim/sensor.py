@@ -34,7 +34,16 @@ scan's generator, one seed per camera (:meth:`SensorModel.camera_rng`), so a sca
 a worker scans as a serial run does. The ideal sensor draws nothing and changes nothing: its clouds
 are those of the plain render.
 
-Presets (:data:`PRESETS`, :func:`get_sensor`) carry the sources of their figures.
+Presets (:data:`PRESETS`, :func:`get_sensor`) carry the sources of their figures. An installed package adds one
+through an entry point of the group ``simassembly.sensors`` (:data:`ENTRY_POINT_GROUP`) whose name is the
+preset's and whose value is its :class:`SensorPreset`, ``module:ATTRIBUTE``::
+
+    [project.entry-points."simassembly.sensors"]
+    cam = "widget_pkg.sensor:PRESET"        # PRESET = SensorPreset("cam", SensorModel(...), "...", "...")
+
+It is listed by :func:`sensor_names` from the metadata alone and imported when first looked up. A plugin that does
+not import, names something other than a preset of its own name, or takes a built-in preset's name is a
+:class:`ConfigError` naming its entry point and distribution, at every lookup of that name.
 """
 
 from __future__ import annotations
@@ -45,6 +54,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import ndimage
 
+from .. import plugins
 from ..errors import ConfigError, UnknownNameError
 from ..geometry import axis_angle_to_matrix, make_pose
 
@@ -377,24 +387,65 @@ class SensorPreset:
     description: str
     sources: str
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.isidentifier():
+            raise ConfigError(f"SensorPreset.name = {self.name!r}: must be an identifier string")
+        if not isinstance(self.model, SensorModel):
+            raise ConfigError(f"sensor preset {self.name!r}: model is a {type(self.model).__name__}, not a SensorModel")
+        for key in ("description", "sources"):
+            if not isinstance(getattr(self, key), str) or not getattr(self, key).strip():
+                raise ConfigError(f"sensor preset {self.name!r}: {key} must be a non-empty string (what it is; where its figures come from)")
 
-PRESETS: dict[str, SensorPreset] = {}
+
+ENTRY_POINT_GROUP = plugins.SENSORS_GROUP
+PRESETS: dict[str, SensorPreset] = {}  # the built-ins, in registration order, then each plugin preset once loaded
+_BUILTIN_PRESETS: list[str] = []
 
 
 def register_sensor(name: str, model: SensorModel, description: str, sources: str) -> SensorPreset:
-    if not name.isidentifier() or name in PRESETS:
+    """A built-in preset (a plugin's comes through its entry point instead, see the module docstring)."""
+    if not isinstance(name, str) or not name.isidentifier() or name in PRESETS:
         raise ConfigError(f"sensor preset {name!r}: must be a new identifier (have {', '.join(PRESETS)})")
     PRESETS[name] = SensorPreset(name, model, description, sources)
+    _BUILTIN_PRESETS.append(name)
+    return PRESETS[name]
+
+
+def _plugin_preset(name: str) -> SensorPreset:
+    ep = plugins.single("sensor preset", name, plugins.entry_points(ENTRY_POINT_GROUP)[name])
+    if name in _BUILTIN_PRESETS:
+        raise ConfigError(f"sensor preset {name!r}: {plugins.describe(ep)} takes the name of a built-in preset; "
+                          "the plugin must name its preset otherwise")
+    if name not in PRESETS:
+        def check(obj: object) -> str | None:
+            if not isinstance(obj, SensorPreset):
+                return (f"names a {type(obj).__name__}, not a simassembly.sim.sensor.SensorPreset "
+                        "(expected module:ATTRIBUTE, the preset itself)")
+            if obj.name != name:
+                return f"names the preset {obj.name!r}: the entry point's name must be the preset's"
+            return None
+
+        PRESETS[name] = plugins.load("sensor preset", ep, check)  # type: ignore[assignment]
+    return PRESETS[name]
+
+
+def _preset(name: str) -> SensorPreset:
+    if isinstance(name, str) and name in plugins.entry_points(ENTRY_POINT_GROUP):
+        return _plugin_preset(name)
+    if name not in PRESETS:
+        raise UnknownNameError("sensor", str(name), sensor_names())
     return PRESETS[name]
 
 
 def sensor_names() -> tuple[str, ...]:
-    return tuple(PRESETS)
+    """Every preset: the built-ins in their order, then the installed plugins' (by entry-point name, not imported)."""
+    extra = sorted(set(plugins.entry_points(ENTRY_POINT_GROUP)) - set(_BUILTIN_PRESETS))
+    return (*_BUILTIN_PRESETS, *extra)
 
 
 def noisy_sensor_names() -> tuple[str, ...]:
-    """The presets with noise to scale or randomise (all but those that are the exact render)."""
-    return tuple(n for n, p in PRESETS.items() if not p.model.is_ideal)
+    """The presets with noise to scale or randomise (all but those that are the exact render); plugins are loaded."""
+    return tuple(n for n in sensor_names() if not _preset(n).model.is_ideal)
 
 
 def get_sensor(name: str, noise_scale: float = 1.0) -> SensorModel:
@@ -402,9 +453,7 @@ def get_sensor(name: str, noise_scale: float = 1.0) -> SensorModel:
 
     A scale other than 0 or 1 on a preset without noise (``ideal``) is refused: it would run the exact
     render under a label that says otherwise."""
-    if name not in PRESETS:
-        raise UnknownNameError("sensor", name, PRESETS)
-    model = PRESETS[name].model
+    model = _preset(name).model
     scaled = model.scaled(noise_scale)  # validates the scale
     if model.is_ideal and noise_scale not in (0, 1):
         raise ConfigError(f"sensor noise scale {noise_scale!r} for sensor {name!r}: it has no noise to scale (every scale "
