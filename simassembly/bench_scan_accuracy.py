@@ -22,13 +22,13 @@ from .errors import ConfigError, SimAssemblyError
 from .eval.scan_accuracy import format_accuracy_table, scan_accuracy
 from .sim.renderer import check_gl_env, check_renderer
 from .sim.sensor import DepthFilter, get_sensor, noisy_sensor_names, sensor_names
-from .tasks import get_task, task_names
+from .tasks import get_task, task_choices, task_names
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m simassembly.bench_scan_accuracy",
                                 description="Distance of scanned points to the true surfaces, per sensor model.")
-    p.add_argument("--task", action="append", default=None, help=f"repeatable; one of {', '.join(task_names())} [all]")
+    p.add_argument("--task", action="append", default=None, help=f"repeatable; one of {task_choices()}, or PATH.toml [all]")
     p.add_argument("--sensor", action="append", default=None, help=f"repeatable; one of {', '.join(sensor_names())} [all]")
     p.add_argument("--sensor-noise-scale", type=float, default=1.0, metavar="K", help="factor on every sensor's noise [1]")
     p.add_argument("--seeds", type=int, default=10, help="trial seeds per task, >= 1 [10]")

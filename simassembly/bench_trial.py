@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=0, help="also time the trials with this many worker processes")
     a = p.parse_args(argv)
     task = get_task(a.task)
-    policy = make_policy(a.policy, task=a.task)
+    policy = make_policy(a.policy, task=task.name)
     t0 = time.perf_counter()
     results = [run_trial(task, policy, a.seed + i) for i in range(a.trials)]
     total = time.perf_counter() - t0

@@ -44,7 +44,7 @@ from .outputs import check_output_file
 from .policies import PolicyOptions, check_policy_spec, make_policy, options_tuple
 from .sim.renderer import check_gl_env, check_renderer
 from .sim.sensor import get_sensor, sensor_names
-from .tasks import get_task, task_names
+from .tasks import get_task, is_task_path, known_task_names
 
 DEFAULT_BASELINE = success_baseline()
 _TOP_KEYS = ("tolerance", "comment")
@@ -99,7 +99,7 @@ def load_baseline(path: Path, policies: list[str] | None = None, tasks: list[str
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: expected a JSON object of policy -> task -> entry")
     tol = _int(raw.get("tolerance", 0), f"{path}: tolerance", 0)
-    known_tasks = task_names()
+    known_tasks = known_task_names()
     in_file = [k for k in raw if k not in _TOP_KEYS]
     for name in in_file:
         spec = raw[name].get("policy", name) if isinstance(raw[name], dict) else name
@@ -235,7 +235,10 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     try:
         check_backend(a.backend, a.workers, a.address)
-        rows = load_baseline(a.baseline, _names(a.policies), _names(a.tasks))
+        tasks = _names(a.tasks)
+        if tasks is not None:  # a task file by path counts by its name, which the baseline's entries use
+            tasks = [get_task(t).name if is_task_path(t) else t for t in tasks]
+        rows = load_baseline(a.baseline, _names(a.policies), tasks)
         if not rows:
             raise ConfigError(f"{a.baseline}: no (policy, task) entries to run")
         # outputs and the renderer are checked before the gate runs, so a pass is never followed by a crash

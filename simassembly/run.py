@@ -1,6 +1,6 @@
 """The CLI: N seeded robot trials of one task and policy, a table, the success rate and its lower bound.
 
-    python -m simassembly.run --task bread | --pairs DIR  --trials 10 [--policy SPEC [--policy-opt KEY=VALUE ...]]
+    python -m simassembly.run --task bread|PATH.toml | --pairs DIR  --trials 10 [--policy SPEC [--policy-opt KEY=VALUE ...]]
         [--seed S] [--json PATH] [--resume] [--workers N] [--backend local|ray [--address HOST:PORT]]
         [--on-policy-error stop|continue] [--sensor NAME [--sensor-noise-scale K]] [--outline-refinement on|off]
         [--video DIR [--video-camera CAM] [--video-size WxH] [--video-fps F]] [--report DIR]
@@ -50,7 +50,7 @@ from .policies import make_policy, parse_policy_options, policy_choices
 from .sim.renderer import check_gl_env, check_renderer
 from .sim.sensor import SensorModel, get_sensor, sensor_names
 from .sim.video import check_video_dir
-from .tasks import get_task, task_names
+from .tasks import get_task, task_choices
 from .tasks.loader import pairs_task
 from .tasks.outline import task_outline
 
@@ -69,7 +69,7 @@ def parse_args(argv: list[str] | None) -> tuple[RunConfig, dict, str | None]:
 
     p = argparse.ArgumentParser(prog="python -m simassembly.run", description="Robot assembly trials in MuJoCo.")
     which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument("--task", help=f"one of: {', '.join(task_names())}")
+    which.add_argument("--task", help=f"one of: {task_choices()}; or PATH.toml, a task file anywhere")
     which.add_argument("--pairs", metavar="DIR", help="a folder of mesh pair folders instead of a task: trial seed s uses "
                        "the pair folder test[s %% n] of the folders in sorted order (docs/design.md, \"Mesh pairs\")")
     p.add_argument("--policy", default="twobytwo",
@@ -175,8 +175,9 @@ def main(argv: list[str] | None = None) -> int:
                                   "(name them in its pairs.toml's [split])")
             for shape_seed in sorted({trial_shape_seed(task, s, cfg.split) for s in range(cfg.seed, cfg.seed + cfg.trials)}):
                 task.make_pair(shape_seed)
-        else:
+        else:  # a name, or a path to a task file anywhere: the run, its results and its policy know the task's name
             task = get_task(cfg.task)
+            cfg = replace(cfg, task=task.name)
         policy = make_policy(cfg.policy, task=cfg.task, options=cfg.policy_options)  # fails before any trial
         # rendering faults are the machine's, not results: the scan (any policy but the oracles) and the videos
         # need the offscreen renderer, so it is started once now

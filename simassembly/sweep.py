@@ -57,7 +57,7 @@ from .outputs import ResultsLock, check_output_dir
 from .policies import parse_policy_options
 from .sim.renderer import check_gl_env, check_renderer
 from .sim.sensor import sensor_names
-from .tasks import task_names
+from .tasks import get_task, is_task_path, task_choices
 
 EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 2, 1, 130
 
@@ -66,7 +66,7 @@ def parse_args(argv: list[str] | None) -> tuple[SweepConfig | SensorSweepConfig,
     """argv -> the validated sweep config (a tolerance or a sensor-noise sweep) and ``--fresh``; ConfigError names
     any bad value, and a flag of the other kind of sweep."""
     p = argparse.ArgumentParser(prog="python -m simassembly.sweep", description=__doc__.split("\n")[0])
-    p.add_argument("--task", action="append", default=[], help=f"repeatable; one of: {', '.join(task_names())}")
+    p.add_argument("--task", action="append", default=[], help=f"repeatable; one of: {task_choices()}; or PATH.toml, a task file")
     p.add_argument("--pose-noise", default=None, metavar="MM,...", help="translation error levels [mm], e.g. 0,2,5,10,20")
     p.add_argument("--rotation-noise", default=None, metavar="DEG,...", help="rotation error levels [deg], e.g. 2,5,10,20")
     p.add_argument("--sensor-noise", default=None, metavar="K,...",
@@ -86,6 +86,7 @@ def parse_args(argv: list[str] | None) -> tuple[SweepConfig | SensorSweepConfig,
     p.add_argument("--shapes", type=int, default=None, help="test shapes for the learned policy's errors [20]")
     p.add_argument("--fresh", action="store_true", help="discard the trials stored in --out for these tasks")
     a = p.parse_args(argv)
+    a.task = [get_task(t).name if is_task_path(t) else t for t in a.task]  # a task file's store is <out>/<its name>.json
     if a.sensor_noise is not None:
         other = [f for f, v in (("--pose-noise", a.pose_noise), ("--rotation-noise", a.rotation_noise), ("--data", a.data),
                                 ("--shapes", a.shapes)) if v is not None]

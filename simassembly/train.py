@@ -42,7 +42,7 @@ from .learning.rotations import SymmetryBatch
 from .learning.se3assembly import SE3AssemblyConfig
 from .learning.twostep import AxisInfo, TwoStepConfig, pose_loss, targets_from_matrix
 from .outputs import check_output_dir, check_output_file
-from .tasks import get_task
+from .tasks import get_task, is_task_path
 
 DEFAULT_OUT = Path("policies/twobytwo")
 
@@ -527,8 +527,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--a-translation", default="equivariant", choices=("equivariant", "canonical"),
                    help="Branch A's translation head [equivariant]")
     a = p.parse_args(argv)
-    tasks = tuple(t.strip() for t in a.task.split(",") if t.strip())
-    try:
+    try:  # a task file by path is known by its name from here on (datasets and checkpoints are named by it)
+        tasks = tuple(get_task(t).name if is_task_path(t) else t for t in (x.strip() for x in a.task.split(",")) if t)
         model = model_config(a.arch, encoder=a.encoder, single_scale=a.single_scale, joint=a.joint,
                              a_translation=a.a_translation)
         cfg = TrainConfig(tasks=tasks, name=a.name or "_".join(tasks), minutes=a.minutes, max_steps=a.max_steps,

@@ -41,7 +41,7 @@ import numpy as np
 from ..errors import ConfigError, SimAssemblyError, UnknownNameError
 from ..geometry import invert_pose, relative_pose_error
 from ..policies import make_policy, options_tuple
-from ..tasks import TaskSpec, get_task, task_names
+from ..tasks import TaskSpec, get_task, known_task_names
 from .backends import check_backend, open_pool
 from .metrics import aligned_truth, success_interval
 from .pose_benchmark import held_out_data
@@ -81,8 +81,9 @@ def parse_levels(text: str, flag: str, unit: str | None = None) -> tuple[float, 
 
 
 def check_tasks(tasks: Sequence[str]) -> None:
-    """At least one task, each known and named once; a ConfigError names the bad one and the valid choices."""
-    known = task_names()
+    """At least one task, each known (a task file read by path counts by its name) and named once; a ConfigError
+    names the bad one and the valid choices."""
+    known = known_task_names()
     if not tasks:
         raise ConfigError(f"--task: give at least one; valid choices: {', '.join(known)}")
     for t in tasks:
