@@ -38,9 +38,12 @@ def entry_points(group: str) -> dict[str, tuple[importlib.metadata.EntryPoint, .
     distributions declare keeps all of them: :func:`single` refuses it where it is used)."""
     if group not in _CACHE:
         by_name: dict[str, list[importlib.metadata.EntryPoint]] = {}
+        seen = set()
         for ep in importlib.metadata.entry_points(group=group):
-            if ep not in by_name.setdefault(ep.name, []):  # one distribution seen on two sys.path entries
-                by_name[ep.name].append(ep)
+            key = (getattr(getattr(ep, "dist", None), "name", None), ep.name, ep.value)
+            if key not in seen:  # one distribution found twice (on two sys.path entries) is one plugin
+                seen.add(key)
+                by_name.setdefault(ep.name, []).append(ep)
         _CACHE[group] = {n: tuple(eps) for n, eps in sorted(by_name.items())}
     return _CACHE[group]
 
