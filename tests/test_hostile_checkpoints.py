@@ -13,8 +13,7 @@ torch = pytest.importorskip("torch")
 from simassembly.errors import CheckpointError, ConfigError  # noqa: E402
 from simassembly.learning.checkpoints import FORMAT, read_checkpoint  # noqa: E402
 from simassembly.policies.learned import LEARNED, POLICY_ROOT, LearnedPosePolicy, checkpoint_dir  # noqa: E402
-
-TASKS = ("cup", "flower", "bread", "plug")
+from simassembly.tasks import task_names  # noqa: E402
 
 
 class _Touch:
@@ -59,7 +58,7 @@ def test_the_shipped_checkpoints_load_safely():
 
 def test_every_learned_policy_loads_its_own_checkpoints():
     for name in LEARNED:
-        for task in TASKS:
+        for task in task_names():  # every task a shipped checkpoint covers
             if (checkpoint_dir(name) / f"{task}.pt").exists():
                 pol = LearnedPosePolicy(name, task=task)
                 assert pol.fingerprint == hashlib.sha256(pol.path.read_bytes()).hexdigest()

@@ -9,7 +9,7 @@ import pytest
 from simassembly.errors import ConfigError
 from simassembly.families import PlanOutline, get_family
 from simassembly.geometry import make_pose, rot_z
-from simassembly.tasks import get_task
+from simassembly.tasks import get_task, task_names
 from simassembly.tasks.outline import (
     MIN_POINTS,
     OUTLINE_REFINEMENT_VERSION,
@@ -136,7 +136,7 @@ def test_plug_promises_its_outline_only_where_its_ranges_keep_the_length_side_lo
     assert family.plan_outline(task.shape_ranges) == PLUG
     wide = {**task.shape_ranges, "body_width": (0.03, 0.06)}
     assert family.plan_outline(wide) == PlanOutline(side_axis=1, side_is_long=False, centred=True)
-    for name in ("cup", "flower", "bread"):
+    for name in (n for n in task_names() if get_task(n).family != "plug"):
         t = get_task(name)
         assert get_family(t.family).plan_outline(t.shape_ranges) is None
     with pytest.raises(ValueError, match="side_axis"):
@@ -146,7 +146,7 @@ def test_plug_promises_its_outline_only_where_its_ranges_keep_the_length_side_lo
 def test_only_the_plug_task_promises_an_outline_and_only_its_stores_record_the_refinement():
     assert task_outline(get_task("plug")) == PLUG
     assert outline_store_key(get_task("plug")) == {"outline_refinement": OUTLINE_REFINEMENT_VERSION}
-    for name in ("cup", "flower", "bread", "bottle"):
+    for name in (n for n in task_names() if n != "plug"):
         assert task_outline(get_task(name)) is None and outline_store_key(get_task(name)) == {}
 
 

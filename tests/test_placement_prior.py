@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from simassembly.geometry import axis_angle_to_matrix, make_pose, relative_pose_error, rotation_angle
-from simassembly.tasks import get_task
+from simassembly.tasks import get_task, task_names
 from simassembly.tasks.initial_pose import hold_to_placement, nearest_turn, sample_initial_pose
 
 
@@ -44,7 +44,7 @@ def test_nearest_turn_matches_a_brute_force_search():
         assert min((Rotation.from_matrix(got).inv() * fine * Rotation.from_matrix(M)).magnitude().min() for M in bases) < 1e-3
 
 
-@pytest.mark.parametrize("task_name", ["cup", "flower", "bread", "plug", "bottle"])
+@pytest.mark.parametrize("task_name", task_names())
 def test_true_start_poses_are_kept_and_a_tilt_is_removed(task_name):
     task = get_task(task_name)
     for seed in range(3):
@@ -76,7 +76,7 @@ def test_true_start_poses_are_kept_and_a_tilt_is_removed(task_name):
             assert r_after < min(r_before + 1e-9, spin + math.radians(0.6)), (task_name, part.name, math.degrees(r_after))
 
 
-@pytest.mark.parametrize("task_name", ["cup", "flower", "bread", "plug", "bottle"])
+@pytest.mark.parametrize("task_name", task_names())
 def test_the_supports_heights_are_held_and_a_stands_is_not(task_name):
     """Estimates 9 mm off along every world axis: B's frame goes back onto the table top (the wall's plane), A's
     centre to its rest pose's height when A lies on the table; along the support, and A on a stand, stay off."""

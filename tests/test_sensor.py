@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -22,6 +23,7 @@ from simassembly.sim.sensor import (
     correlated_noise,
     get_sensor,
     incidence_angles,
+    noisy_sensor_names,
     sense,
     sensor_names,
     stereo_shadow,
@@ -307,7 +309,7 @@ def test_filter_validation_names_the_bad_field(fields, named):
 
 
 def test_unknown_preset_and_bad_scales_are_named():
-    with pytest.raises(UnknownNameError, match="unknown sensor 'd999'; valid choices: harsh, ideal, kinect_v1, realistic"):
+    with pytest.raises(UnknownNameError, match=re.escape(f"unknown sensor 'd999'; valid choices: {', '.join(sorted(sensor_names()))}")):
         get_sensor("d999")
     for k in (-1.0, float("nan"), float("inf")):
         with pytest.raises(ConfigError, match="noise scale"):
@@ -320,21 +322,32 @@ def test_a_noise_scale_on_the_ideal_sensor_is_refused_unless_it_changes_nothing(
     assert get_sensor("ideal", 0.0).is_ideal and get_sensor("ideal", 1.0).is_ideal
     for k in (0.5, 2.0):
         with pytest.raises(ConfigError, match=f"noise scale {k} for sensor 'ideal': it has no noise to scale.*"
-                                              "realistic, harsh, kinect_v1"):
+                                              + re.escape(", ".join(noisy_sensor_names()))):
             get_sensor("ideal", k)
     with pytest.raises(ConfigError, match="must be a finite number >= 0"):  # a bad scale is named as such first
         get_sensor("ideal", -1.0)
 
 
-def test_presets_carry_their_sources_and_figures():
-    assert sensor_names()[:3] == ("ideal", "realistic", "harsh")
-    for preset in PRESETS.values():
-        assert preset.description and preset.sources
+REQUIRED_PRESETS = ("ideal", "realistic", "harsh", "kinect_v1")  # the ones the docs, defaults and baselines name
+
+
+def test_the_required_presets_are_registered():
+    assert set(REQUIRED_PRESETS) <= set(sensor_names()) and sensor_names()[0] == "ideal"
+    assert set(noisy_sensor_names()) == {n for n in sensor_names() if not get_sensor(n).is_ideal}
+
+
+@pytest.mark.parametrize("name", sensor_names())
+def test_every_preset_carries_its_sources(name):
+    get_sensor(name)  # a plugin's is loaded by its first lookup
+    assert PRESETS[name].name == name and PRESETS[name].description and PRESETS[name].sources
+
+
+def test_presets_carry_their_figures():
     # the figures the presets document, at 1 m and normal incidence
     assert REALISTIC.axial_std(1.0) == pytest.approx(0.08 / (640 / math.tan(math.radians(32.5)) * 0.055))  # 1.45 mm
     assert get_sensor("harsh").axial_std(1.0) == pytest.approx(0.001063 + 0.0007278 + 0.003949)  # 5.74 mm
     assert get_sensor("kinect_v1").inverse_depth_step * 1.0**2 == pytest.approx(0.0029, rel=0.02)  # 2.9 mm steps at 1 m
-    for name in ("realistic", "harsh", "kinect_v1"):
+    for name in ("realistic", "harsh", "kinect_v1"):  # the real cameras: their own depth clean-up and calibration error
         assert not get_sensor(name).depth_filter.is_off and not get_sensor(name).calibrated
 
 
@@ -441,7 +454,7 @@ def test_run_refuses_a_bad_sensor_before_any_trial(capsys):
     from simassembly import run
 
     assert run.main(["--task", "cup", "--policy", "oracle", "--sensor", "d999"]) == 2
-    assert "unknown sensor 'd999'; valid choices: harsh, ideal, kinect_v1, realistic" in capsys.readouterr().err
+    assert f"unknown sensor 'd999'; valid choices: {', '.join(sorted(sensor_names()))}" in capsys.readouterr().err
     for bad in ("-1", "nan", "inf"):
         assert run.main(["--task", "cup", "--policy", "oracle", "--sensor", "realistic", "--sensor-noise-scale", bad]) == 2
         assert "--sensor-noise-scale" in capsys.readouterr().err
@@ -516,7 +529,7 @@ def test_scan_accuracy_scales_every_preset_but_the_exact_render(capsys, monkeypa
     monkeypatch.setattr(bench_scan_accuracy, "scan_accuracy", lambda task, sensors, seeds: seen.update(sensors) or [])
     monkeypatch.setattr(bench_scan_accuracy, "format_accuracy_table", lambda rows: "")
     assert bench_scan_accuracy.main(["--task", "plug", "--seeds", "1", "--sensor-noise-scale", "2"]) == 0
-    assert set(seen) == {"ideal", "realistic x2", "harsh x2", "kinect_v1 x2"}
+    assert set(seen) == {f"{n} x2" if n in noisy_sensor_names() else n for n in sensor_names()}
     assert seen["ideal"].is_ideal and seen["realistic x2"] == get_sensor("realistic", 2.0)
     assert bench_scan_accuracy.main(["--task", "plug", "--sensor", "ideal", "--sensor-noise-scale", "2"]) == 2
     assert "it has no noise to scale" in capsys.readouterr().err

@@ -23,7 +23,7 @@ from simassembly.eval.sensor_sweep import (
     task_rows,
 )
 from simassembly.eval.trial import TrialResult
-from simassembly.sim.sensor import get_sensor
+from simassembly.sim.sensor import get_sensor, noisy_sensor_names
 from simassembly.sweep import main as sweep_main
 from simassembly.sweep import parse_args
 from simassembly.tasks import get_task
@@ -40,8 +40,8 @@ def no_trials(monkeypatch):
 
 # ------------------------------------------------------------------------------------------- flags
 @pytest.mark.parametrize("args, named", [
-    (["--sensor", "lidar"], ["lidar", "realistic", "harsh", "kinect_v1"]),
-    (["--sensor", "ideal"], ["--sensor ideal", "no noise", "realistic", "harsh"]),
+    (["--sensor", "lidar"], ["lidar", *noisy_sensor_names()]),  # the presets with noise to scale
+    (["--sensor", "ideal"], ["--sensor ideal", "no noise", *noisy_sensor_names()]),
     (["--sensor-noise", "0,-1"], ["--sensor-noise", "-1", ">= 0"]),
     (["--sensor-noise", "0,x"], ["--sensor-noise", "'x'", "not a number"]),
     (["--sensor-noise", "1,1"], ["--sensor-noise", "given twice"]),

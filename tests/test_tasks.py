@@ -29,7 +29,7 @@ def test_unknown_task_lists_choices():
     with pytest.raises(UnknownNameError) as e:
         get_task("toast")
     msg = str(e.value)
-    assert "'toast'" in msg and all(n in msg for n in REQUIRED)
+    assert "'toast'" in msg and all(n in msg for n in task_names()) and "PATH.toml" in msg
 
 
 CUP = (pathlib.Path(get_task("cup").path)).read_text()

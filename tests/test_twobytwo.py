@@ -13,7 +13,7 @@ from simassembly.learning.twostep import TwoStepConfig
 from simassembly.policies import make_policy
 from simassembly.policies.base import Policy
 from simassembly.policies.learned import CHECKPOINT_DIR, TwoByTwoPolicy
-from simassembly.tasks import get_task
+from simassembly.tasks import get_task, task_names
 from simassembly.train import TrainConfig, train
 
 
@@ -97,7 +97,7 @@ def test_trial_hands_the_learned_policy_clouds_only(tiny_checkpoint):
                                       "pose_out_of_tolerance", "lid_not_seated", "unstable"}  # a named outcome
 
 
-SHIPPED = [CHECKPOINT_DIR / f"{t}.pt" for t in ("cup", "flower", "bread", "plug") if (CHECKPOINT_DIR / f"{t}.pt").exists()]
+SHIPPED = [CHECKPOINT_DIR / f"{t}.pt" for t in task_names() if (CHECKPOINT_DIR / f"{t}.pt").exists()]
 
 
 @pytest.mark.slow
