@@ -6,7 +6,8 @@ body). A policy that misreads A's turn on the table (docs/notes/realistic_sensor
 a check in the cloud itself: the sides of the smallest rectangle around the cloud's plan view fix the turn to a
 degree or two, up to the rectangle's own symmetry, and the policy's estimate picks among those few directions.
 The trial's refine stage (``tasks/refinement.py``) applies it to every policy's estimate before the placement prior
-(``RefinementConfig.outline``), with nothing but A's observed cloud and the family's category-level promise (docs/design.md, "Estimate refinement").
+(``RefinementConfig.outline``), with nothing but A's observed cloud and the family's category-level promise
+(docs/design.md, "Estimate refinement").
 """
 
 from __future__ import annotations
