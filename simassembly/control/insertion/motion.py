@@ -23,6 +23,13 @@ from .config import SearchConfig
 StopTest = Callable[[float], str | None]
 
 
+def archimedean_step(theta: float, r: float, arc: float, pitch: float) -> tuple[float, float]:
+    """One step of about ``arc`` [m] along an Archimedean spiral ``pitch`` [m] between turns, from angle ``theta``
+    [rad] at radius ``r`` [m] (near the centre the step is taken at half a pitch); the new (theta, r)."""
+    theta = theta + arc / max(r, 0.5 * pitch)
+    return theta, pitch * theta / (2.0 * math.pi)
+
+
 @dataclass(frozen=True)
 class Move:
     """How one motion ended."""

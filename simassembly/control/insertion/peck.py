@@ -18,7 +18,7 @@ from typing import ClassVar
 import numpy as np
 
 from .base import Contact, InsertionStrategy, StrategyOutcome, mm, register_strategy
-from .motion import InsertionMotion
+from .motion import InsertionMotion, archimedean_step
 from .turns import Tilt
 
 
@@ -30,8 +30,7 @@ def search_points(radius: float, pitch: float) -> np.ndarray:
         raise ValueError(f"search_points: radius {radius!r} m must be >= 0 and pitch {pitch!r} m > 0")
     pts, theta, r = [(0.0, 0.0)], 0.0, 0.0
     while True:
-        theta += pitch / max(r, 0.5 * pitch)  # arc step ~ pitch
-        r = pitch * theta / (2.0 * math.pi)
+        theta, r = archimedean_step(theta, r, pitch, pitch)  # arc step ~ pitch
         if r > radius:
             return np.array(pts)
         x, y = r * math.cos(theta), r * math.sin(theta)

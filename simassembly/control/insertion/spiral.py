@@ -19,7 +19,7 @@ from typing import ClassVar
 import numpy as np
 
 from .base import Contact, InsertionStrategy, StrategyOutcome, mm, register_strategy
-from .motion import InsertionMotion
+from .motion import InsertionMotion, archimedean_step
 from .straight import push_end, push_prose
 from .turns import Pivot, Roll
 
@@ -61,8 +61,7 @@ class _SpiralPath:
     r: float = 0.0
 
     def advance(self, step_len: float) -> None:
-        self.theta += step_len / max(self.r, 0.5 * self.pitch)
-        self.r = self.pitch * self.theta / (2 * math.pi)
+        self.theta, self.r = archimedean_step(self.theta, self.r, step_len, self.pitch)
 
     def pose(self) -> np.ndarray:
         T = np.eye(4)
