@@ -3,7 +3,7 @@
     python -m simassembly.bench_trial --task bread --trials 10
     python -m simassembly.bench_trial --task plug --trials 10 --policy twobytwo --baseline
 
-Prints the median of each phase (build, scan, predict, plan, simulate, check)
+Prints the median of each phase (build, scan, predict, refine, plan, simulate, check)
 over the trials (``--policy``: oracle by default, which reads the true poses and
 does not scan; a camera policy's scan is its ``scan`` phase), the median time
 of one three-camera scan of each trial's scene (``camera scan``: the first scan
@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     results = [run_trial(task, policy, a.seed + i) for i in range(a.trials)]
     total = time.perf_counter() - t0
-    phases = ["build", "scan", "predict", "plan", "simulate", "check"]
+    phases = ["build", "scan", "predict", "refine", "plan", "simulate", "check"]
     print(f"task {a.task}, {a.trials} {a.policy} trials, {sum(r.success for r in results)} successes")
     print("| phase | median [s] | max [s] |\n|---|---|---|")
     for ph in phases:
