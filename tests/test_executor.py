@@ -242,7 +242,8 @@ def test_a_search_insertion_plan_runs_every_phase_and_retreats_by_the_planned_di
     res = ex.execute(plan.steps)
     assert res.failure is None, res.detail
     assert res.phases_done == list(Phase)
-    assert len(res.notes) == 1 and res.notes[0].startswith("insertion: ")
+    assert len(res.notes) == 1 and res.insertion is res.notes[0] and str(res.notes[0]).startswith("insertion: ")
+    assert res.insertion.went_in and res.insertion.steps[0].strategy == "straight"
     # the retreat (its planned duration) backed the TCP out along its approach axis by the planned distance
     n = int(np.ceil(search.retreat.duration / ex.control_dt))
     back = tcp[-n - 1] - tcp[-1]

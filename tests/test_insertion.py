@@ -69,8 +69,11 @@ def test_search_gives_up_beyond_its_radius():
     # that the TCP's travel calls "in" left the pins short: never a success, and the detail says it searched
     assert not r.success and r.failure in ("pins_not_inserted", "dropped"), r.detail
     spiral = InsertionOutcome.from_json(r.insertion).final
-    assert spiral.strategy == "spiral" and not spiral.went_in and spiral.gave_up in ("radius", "false_entries", "ik"), r.insertion
-    assert "search found no opening" in r.detail and "false entries" in r.detail, r.detail
+    assert spiral.strategy == "spiral" and spiral.tries >= 1, r.insertion
+    # it gave up, or the arm's own travel called an entry "in" after false ones (A pushed back in the hand) with the
+    # pins short: the typed outcome is the arm's belief, the physical check above the truth
+    assert spiral.gave_up in ("radius", "false_entries", "ik") or (spiral.went_in and spiral.false_entries > 0), r.insertion
+    assert "search" in r.detail and f"({spiral.false_entries} false entries)" in r.detail, r.detail
 
 
 def test_insertion_section_is_validated(tmp_path):
