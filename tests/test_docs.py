@@ -1,6 +1,7 @@
 """The documents' links: every relative markdown link in README.md, docs/**/*.md and policies/**/*.md resolves to
 an existing file or folder, and no tracked text file points into the workspace outside the repository."""
 
+import os
 import pathlib
 import re
 import subprocess
@@ -8,7 +9,7 @@ import subprocess
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-OUTSIDE = "../" + "shared/"  # split, so this file does not mention it itself
+OUTSIDE = os.path.join(os.pardir, "shared", "")  # the workspace folder beside a checkout, which a clone lacks
 LINK = re.compile(r"!?\[[^\]]*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
 FENCE = re.compile(r"^(```|~~~)")
 

@@ -71,8 +71,9 @@ class GuardedInsertion:
     phases: ClassVar[tuple[Phase, ...]] = (Phase.INSERT, Phase.RELEASE, Phase.RETREAT)
 
     def __post_init__(self) -> None:
-        if self.pattern not in strategy_names(search_patterns_only=True):
-            raise UnknownNameError("search pattern", str(self.pattern), strategy_names(search_patterns_only=True))
+        patterns = strategy_names(search_patterns_only=True)
+        if self.pattern not in patterns:
+            raise UnknownNameError("search pattern", str(self.pattern), patterns)
 
     @property
     def duration(self) -> float:

@@ -23,6 +23,7 @@ import numpy as np
 
 from .base import Contact, InsertionStrategy, StrategyOutcome, register_strategy
 from .motion import InsertionMotion, Move
+from .straight import push_end
 
 Turn = tuple[np.ndarray, float]  # (world direction turned about, angle [deg])
 
@@ -79,16 +80,12 @@ class TurnRecovery(InsertionStrategy):
         advance = contact.advance(motion)
         turn_deg = None if best is None else best[1]
         return StrategyOutcome(self.name, advance >= contact.depth_needed(motion), tries=tries, advance=advance,
-                               turn_deg=turn_deg, push=_push(push) if tries else None,
+                               turn_deg=turn_deg, push=push_end(push) if tries else None,
                                gave_up=None if deep_enough or not self.stops_when_deep else "no_deeper")
 
 
 def _same(a: Turn, b: Turn) -> bool:
     return a[0] is b[0] and a[1] == b[1]
-
-
-def _push(stopped: str | None) -> str:
-    return stopped if stopped in ("stall", "ik") else "target"
 
 
 def _both_normals(motion: InsertionMotion, steps_deg: Sequence[float]) -> list[Turn]:
