@@ -28,6 +28,10 @@ from ..sim.scene import Scene
 from .insertion.base import InsertionOutcome
 from .trajectory import Phase, Step, Unstable
 
+# The execution's behaviour (insertion strategies, release, settling) as a version, part of every store key
+# (eval/spec.py): bump it when a change moves any trial.
+CONTROL_VERSION = 1
+
 _UNSTABLE_WARNINGS = tuple(int(w) for w in (
     mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL))

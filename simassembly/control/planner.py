@@ -36,6 +36,10 @@ from .ik import IKConfig, IKSolver
 from .insertion import GuardedInsertion, SearchConfig
 from .trajectory import MIN_JERK_PEAK_TO_MEAN, Phase, Segment, Step
 
+# The planner's behaviour as a version, part of every store key (eval/spec.py): bump it when a change moves any
+# trial, so stored trials of the old planner are never mixed with new ones.
+PLANNER_VERSION = 1
+
 __all__ = ["IKSolver", "Plan", "PlannerConfig", "grasp_candidates", "plan_assembly"]
 
 

@@ -1,11 +1,13 @@
-"""A run's results file: the summary, the table, atomic writes and what ``--resume`` may continue.
+"""A run's results: the summary, the table, atomic writes, and how a run's trials are stored and resumed.
 
-The file is ``{task, policy, seed, split, success_rate, ..., config, task_file_sha256, policy_fingerprint,
-trials: [...]}``, standard JSON (``null`` where a number is undefined, never ``NaN``), rewritten
+A run's results file is a trial store (``eval/store.py``) whose header also holds the run's summary: ``{schema,
+identity, task, policy, seed, split, success_rate, ..., config, task_file_sha256, policy_fingerprint, sensor,
+perception, trials: [...]}``, standard JSON (``null`` where a number is undefined, never ``NaN``), rewritten
 atomically after every trial. Trials that ended in an infrastructure failure (:data:`INFRASTRUCTURE_FAILURES`:
-the policy or its server failed, not the robot) are kept in the file but excluded from the success rate,
-and ``--resume`` runs them again. On ``--resume`` every field of every trial is type-checked and a file
-that fails is refused before anything is rewritten.
+the policy or its server failed, not the robot) are kept in the file but excluded from the success rate, and
+``--resume`` runs them again. On ``--resume`` every field of every trial is type-checked (:func:`decode_trial`)
+and a file that fails is refused before anything is rewritten; a file of schema 1 reads through
+:func:`run_file_v1`.
 """
 
 from __future__ import annotations
@@ -22,14 +24,12 @@ from typing import IO
 from ..control.insertion import InsertionOutcome
 from ..errors import ConfigError
 from ..policies import options_tuple
-from ..sim.sensor import get_sensor, perception_tag
+from ..sim.sensor import perception_tag
 from ..tasks import TaskSpec
-from .runner import RunConfig
+from .spec import RunSpec
 from .stages import STAGES, Stage
 from .trial import TrialResult
 
-# Keys of the results file's "config" that must match for --resume (the rest: how, not what, was run).
-RESUME_KEYS = ("task", "policy", "policy_options", "seed", "split", "sensor", "sensor_noise_scale", "outline_refinement")
 INFRASTRUCTURE_FAILURES = ("policy_error",)
 
 
@@ -87,15 +87,9 @@ def counted(results: list[TrialResult]) -> list[TrialResult]:
     return [r for r in results if r.failure not in INFRASTRUCTURE_FAILURES]
 
 
-def run_perception(cfg: RunConfig, version: int | None = None) -> str:
-    """The perception tag of a run's clouds (``sim/sensor.py``, :func:`perception_tag`): its sensor's, in the
-    pipeline ``version`` (today's by default)."""
-    sensor = get_sensor(cfg.sensor, cfg.sensor_noise_scale)
-    return perception_tag(sensor) if version is None else perception_tag(sensor, version)
-
-
-def summarize(cfg: RunConfig, results: list[TrialResult], task_sha256: str | None = None,
+def summarize(cfg: RunSpec, results: list[TrialResult], task_sha256: str | None = None,
               policy_fingerprint: str | None = None) -> dict:
+    """A batch's summary: its counts, success rate and lower bound, its spec (``config``), and its trials."""
     results = sorted(results, key=lambda r: r.seed)
     scored = counted(results)
     k, n = sum(r.success for r in scored), len(scored)
@@ -105,7 +99,7 @@ def summarize(cfg: RunConfig, results: list[TrialResult], task_sha256: str | Non
         "n_infrastructure_failures": len(results) - n,
         "success_lower_bound_95": success_lower_bound(k, n), "config": asdict(cfg),
         "task_file_sha256": task_sha256, "policy_fingerprint": policy_fingerprint,
-        "perception": run_perception(cfg), "trials": [r.to_json() for r in results],
+        "sensor": cfg.sensor, "perception": perception_tag(cfg.sensor_model()), "trials": [r.to_json() for r in results],
     }
 
 
@@ -196,64 +190,55 @@ def trial_from_json(t: object, where: str) -> TrialResult:
     return TrialResult(**rest, **values, timings={k: float(v) for k, v in timings.items()})
 
 
-def load_results(path: Path, cfg: RunConfig, task_sha256: str | None, policy_fingerprint: str | None = None,
-                 outline_applies: bool = True) -> list[TrialResult]:
-    """The finished trials of a results file that ``cfg`` may continue (infrastructure failures left out, so
-    they run again); ConfigError names what does not fit. Nothing is written here. ``outline_applies``: the
-    task's family promises an outline (tasks/outline.py), so a file from before the outline refinement planned
-    differently from a run with it on."""
-    if not path.is_file():
-        raise ConfigError(f"--resume: results file {str(path)!r} does not exist; run without --resume to start it")
-    try:
-        raw = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"--resume: results file {str(path)!r} is not readable JSON ({exc}); "
-                          "move it away or run without --resume to start over") from None
-    if not isinstance(raw, dict) or not isinstance(raw.get("config"), dict) or not isinstance(raw.get("trials"), list):
-        raise ConfigError(f"--resume: {str(path)!r} is not a simassembly results file "
-                          "(expected an object with 'config' and 'trials')")
-    old, new = dict(raw["config"]), asdict(cfg)
-    for key, value in (("sensor", "ideal"), ("sensor_noise_scale", 1.0)):  # files from before the sensor model scanned
-        old.setdefault(key, value)                                           # with the exact render
-    if outline_applies:  # files from before the outline refinement planned with the policy's estimate as given
-        old.setdefault("outline_refinement", False)
-    else:  # the refinement never acts on this task: either setting continues the file
-        old["outline_refinement"] = cfg.outline_refinement
-    try:
-        old["policy_options"] = options_tuple(old.get("policy_options"))
-    except ConfigError:
-        old["policy_options"] = old.get("policy_options")
-    new["policy_options"] = options_tuple(new["policy_options"])
-    diff = [f"{k}: {old.get(k)!r} in the file, {new[k]!r} now" for k in RESUME_KEYS if old.get(k) != new[k]]
-    if diff:
-        raise ConfigError(f"--resume: {str(path)!r} belongs to another run ({'; '.join(diff)}); "
-                          "use the file's settings or another --json path")
-    # a file from before perception versions were recorded scanned with version 1; the ideal sensor's clouds
-    # are the exact render in every version
-    old_perception, now = raw.get("perception", run_perception(cfg, version=1)), run_perception(cfg)
-    if now != "exact" and old_perception != now:
-        raise ConfigError(f"--resume: {str(path)!r} holds clouds of perception {old_perception!r}, this code scans with "
-                          f"{now!r} (sim/sensor.py, PERCEPTION_VERSION): its trials would mix two pipelines; start a new "
-                          "--json file")
-    old_sha = raw.get("task_file_sha256")
-    if old_sha and task_sha256 and old_sha != task_sha256:
-        raise ConfigError(f"--resume: task file of {cfg.task!r} changed since {str(path)!r} was written; "
-                          "its trials would not be comparable: start a new --json file")
-    old_fp = raw.get("policy_fingerprint")
-    if old_fp and policy_fingerprint and old_fp != policy_fingerprint:
-        raise ConfigError(f"--resume: {str(path)!r} was written by another model of policy {cfg.policy!r} "
-                          f"(fingerprint {old_fp[:12]}... in the file, {policy_fingerprint[:12]}... now, e.g. another "
-                          "checkpoint): its trials would mix two networks; start a new --json file")
-    want = set(range(cfg.seed, cfg.seed + cfg.trials))
-    results: dict[int, TrialResult] = {}
-    for i, t in enumerate(raw["trials"]):
-        r = trial_from_json(t, f"--resume: {str(path)!r}: trials[{i}]")
-        if r.task != cfg.task or r.policy != cfg.policy:
-            raise ConfigError(f"--resume: {str(path)!r}: trials[{i}] is a {r.task}/{r.policy} trial, not {cfg.task}/{cfg.policy}")
-        if r.seed in results:
-            raise ConfigError(f"--resume: {str(path)!r}: seed {r.seed} appears twice")
-        if r.seed not in want:
-            raise ConfigError(f"--resume: {str(path)!r} holds seed {r.seed}, outside this run's seeds "
-                              f"{cfg.seed}..{cfg.seed + cfg.trials - 1}; use --trials >= {r.seed - cfg.seed + 1}")
-        results[r.seed] = r
-    return [r for r in results.values() if r.failure not in INFRASTRUCTURE_FAILURES]
+def decode_trial(t: object, where: str) -> dict:
+    """A run's stored trial (``eval/store.py``), every field type-checked (:func:`trial_from_json`)."""
+    trial_from_json(t, where)
+    return t  # type: ignore[return-value]
+
+
+def run_file_v1(spec: RunSpec, identity: Mapping[str, object]) -> Callable[[dict], dict]:
+    """How a run's results file of schema 1 (``config``, ``task_file_sha256``, ``policy_fingerprint``,
+    ``perception`` beside its trials) reads as today's store of ``spec`` whose identity is ``identity``.
+
+    What the file recorded is compared as recorded; what it could not record is what that code did: no
+    ``sensor`` is the exact render (files from before the sensor model), no ``outline_refinement`` where the
+    refinement acts is off (files from before it), no ``perception`` of a real sensor is version 1. The
+    planner and control versions are today's (they were recorded first in schema 2)."""
+
+    def migrate(raw: dict) -> dict:
+        cfg = raw.get("config")
+        if not isinstance(cfg, dict):
+            raise ConfigError("a results file of an earlier simassembly without its 'config'; start a new one")
+        old = json.loads(json.dumps(identity))
+        for key in ("task", "policy", "split"):
+            old[key] = cfg.get(key)
+        try:
+            old["policy_options"] = [list(kv) for kv in options_tuple(cfg.get("policy_options"))]
+        except ConfigError:
+            old["policy_options"] = cfg.get("policy_options")
+        old["sensor"] = cfg.get("sensor", "ideal")
+        old["sensor_noise_scale"] = cfg.get("sensor_noise_scale", 1.0)
+        if old["sensor"] != spec.sensor or old["sensor_noise_scale"] != spec.sensor_noise_scale:
+            old["sensor_sha256"] = None  # another sensor: its digest was never recorded
+        if "outline_refinement" in identity:
+            old["outline_refinement"] = cfg.get("outline_refinement", False)
+        for key in ("task_file_sha256", "policy_fingerprint"):
+            if raw.get(key):  # unrecorded: not held against the file
+                old[key] = raw[key]
+        old["versions"]["perception"] = raw.get("perception", "exact" if old["sensor"] == "ideal" else "v1")
+        if identity["versions"]["perception"] == "exact":  # the ideal sensor's clouds are the same in every version
+            old["versions"]["perception"] = "exact"
+        return {"identity": old, "trials": raw["trials"]}
+
+    return migrate
+
+
+def check_run_seeds(store, spec: RunSpec) -> None:
+    """Refuse a results file holding a trial of another task or policy, or outside ``spec``'s seeds."""
+    for rec in store.records:
+        if rec["task"] != spec.task or rec["policy"] != spec.policy:
+            raise ConfigError(f"--resume: {str(store.path)!r}: seed {rec['seed']} is a {rec['task']}/{rec['policy']} "
+                              f"trial, not {spec.task}/{spec.policy}")
+        if rec["seed"] not in spec.seeds:
+            raise ConfigError(f"--resume: {str(store.path)!r} holds seed {rec['seed']}, outside this run's seeds "
+                              f"{spec.seed}..{spec.seed + spec.trials - 1}; use --trials >= {rec['seed'] - spec.seed + 1}")

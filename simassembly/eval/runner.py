@@ -1,7 +1,7 @@
 """The job runner: trials as picklable jobs, run serially or in spawned worker processes.
 
-``RunConfig`` is what one ``python -m simassembly.run`` invocation asks for; a :class:`TrialJob` is
-everything one trial needs, so a worker process can run it with nothing else. ``execute_jobs`` hands
+A :class:`TrialJob` is everything one trial needs (the task as read, the run spec of ``eval/spec.py``, the
+seed), so a worker process can run it with nothing else. ``execute_jobs`` hands
 each result to a callback in the parent as soon as it ends, which is where results files are
 rewritten (``eval/results.py``): an interrupted run keeps what finished.
 """
@@ -19,9 +19,8 @@ from typing import TYPE_CHECKING, Protocol
 
 from ..errors import ConfigError, InfrastructureError, PolicyError, SimAssemblyError
 from ..policies import PolicyOptions, make_policy
-from ..sim.sensor import IDEAL, SensorModel
 from ..tasks import TaskSpec
-from ..tasks.refinement import RefinementConfig
+from .spec import RunSpec
 from .trial import TrialResult, failed_result, run_trial
 
 if TYPE_CHECKING:
@@ -34,34 +33,6 @@ MAX_WORKERS = 64
 ON_POLICY_ERROR = ("stop", "continue")
 
 
-@dataclass(frozen=True)
-class RunConfig:
-    """What one run asks for. ``policy`` is a policy spec (``policies/registry.py``) and ``policy_options``
-    its options as sorted (key, value) string pairs; both are part of what ``--resume`` must match."""
-
-    task: str
-    policy: str = "twobytwo"
-    policy_options: PolicyOptions = ()
-    trials: int = 10
-    seed: int = 0
-    split: str = "test"
-    sensor: str = "realistic"  # the depth cameras' preset (sim/sensor.py); --resume must match it ...
-    sensor_noise_scale: float = 1.0  # ... and this factor on its noise magnitudes
-    outline_refinement: bool = True  # the planner turns A's estimate onto its outline (tasks/outline.py); a resume key
-    json: str | None = None
-    resume: bool = False
-    workers: int | None = 1  # None: the backend's default (Ray: every CPU of the cluster)
-    backend: str = "local"  # "local" or "ray" (eval/backends.py); never changes a trial's outcome
-    address: str | None = None  # --backend ray: the cluster to join
-    on_policy_error: str = "stop"  # a policy_error trial stops the run ("stop") or the run goes on ("continue")
-    video: str | None = None  # folder for one mp4 per trial
-    video_camera: str = "cam_left"
-    video_size: str = "320x240"  # of each view [px]
-    video_fps: float = 20.0
-    video_wrist: bool = True
-    video_msaa: int = 0  # offscreen multisamples; 4 looks smoother and renders ~2x slower on Mesa
-
-
 class WorkerDiedError(SimAssemblyError):
     """A worker process ended without returning its trials (crash, OOM kill)."""
 
@@ -69,16 +40,16 @@ class WorkerDiedError(SimAssemblyError):
 # ----------------------------------------------------------------------------- trials (serial or in workers)
 @dataclass(frozen=True, eq=False)  # eq=False: hashed by identity (a run keys its jobs)
 class TrialJob:
-    """Everything a (possibly spawned) process needs to run one trial; picklable."""
+    """Everything a (possibly spawned) process needs to run one trial, built from the run spec; picklable."""
 
-    task: TaskSpec  # the spec as read once by the parent: workers never re-read the task file
-    policy: str  # a policy spec
+    task: TaskSpec  # the task as read once by the parent: workers never re-read the task file
+    spec: RunSpec  # what the batch asks for (policy, its options, sensor, refinement, split)
     seed: int
-    split: str = "test"
-    policy_options: PolicyOptions = ()
     video: VideoSpec | None = None
-    sensor: SensorModel = IDEAL  # the depth cameras' model (sim/sensor.py)
-    outline_refinement: bool = True  # RefinementConfig.outline
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.spec, RunSpec):
+            raise ConfigError(f"TrialJob.spec = {self.spec!r}: expected a RunSpec (eval/spec.py)")
 
 
 PolicyKey = tuple[str, PolicyOptions, str]  # spec, options, task (learned policies load per task)
@@ -91,37 +62,37 @@ def run_job(job: TrialJob, policies: dict[PolicyKey, Policy], on_tick: Callable 
     """One trial, its policy from ``policies`` (built by make_policy on first use). A policy that fails
     (:class:`PolicyError`) gives a ``policy_error`` result; a bug inside the trial an ``internal_error``
     one; either way the other trials go on (the caller decides whether a policy error stops the run)."""
-    task = job.task
-    key = (job.policy, job.policy_options, task.name)
+    task, spec = job.task, job.spec
+    key = (spec.policy, spec.policy_options, task.name)
     if key not in policies:
         try:
-            policies[key] = make_policy(job.policy, task=task.name, options=job.policy_options)
+            policies[key] = make_policy(spec.policy, task=task.name, options=spec.policy_options)
         except (PolicyError, ConfigError) as exc:  # e.g. a policy server that went away between trials
-            return failed_result(task, job.policy, job.seed, job.split, "policy_error", f"{type(exc).__name__}: {exc}")
+            return failed_result(task, spec.policy, job.seed, spec.split, "policy_error", f"{type(exc).__name__}: {exc}")
     policy = policies[key]
     video = None
     if job.video is not None:
         from ..sim.video import TrialVideo
 
-        video = TrialVideo(job.video, task.name, job.policy, job.seed)
+        video = TrialVideo(job.video, task.name, spec.policy, job.seed)
     ticks = [f for f in (video.on_tick if video else None, on_tick) if f is not None]
     tick = ticks[0] if len(ticks) == 1 else (lambda scene: [f(scene) for f in ticks]) if ticks else None
     try:
-        r = run_trial(task, policy, job.seed, split=job.split, on_tick=tick, policy_name=job.policy, sensor=job.sensor,
-                      refinement_config=RefinementConfig(outline=job.outline_refinement))
+        r = run_trial(task, policy, job.seed, split=spec.split, on_tick=tick, policy_name=spec.policy,
+                      sensor=spec.sensor_model(), refinement_config=spec.refinement())
     except KeyboardInterrupt:
         if video:
             video.close()
         raise
     except PolicyError as exc:
-        r = failed_result(task, job.policy, job.seed, job.split, "policy_error", str(exc))
+        r = failed_result(task, spec.policy, job.seed, spec.split, "policy_error", str(exc))
     except InfrastructureError:  # the renderer or the disk failed: not a result, the run stops
         if video:
             video.close()
         raise
     except Exception as exc:
         traceback.print_exc(file=sys.stderr)
-        r = failed_result(task, job.policy, job.seed, job.split, "internal_error", f"{type(exc).__name__}: {exc}")
+        r = failed_result(task, spec.policy, job.seed, spec.split, "internal_error", f"{type(exc).__name__}: {exc}")
     if video is not None:
         _finish_video(video, job, task, r)
     return r
@@ -136,7 +107,7 @@ def _finish_video(video, job: TrialJob, task: TaskSpec, r: TrialResult) -> None:
             from ..sim.scene import build_trial_scene
             from .trial import trial_shape_seed
 
-            scene = build_trial_scene(task, trial_shape_seed(task, job.seed, job.split), trial_rng(job.seed))
+            scene = build_trial_scene(task, trial_shape_seed(task, job.seed, job.spec.split), trial_rng(job.seed))
         video.finish(r.success, r.failure, r.detail, scene=scene)
     except Exception as exc:  # a broken video must not lose the trial
         video.close()

@@ -314,6 +314,10 @@ def sense(sensor: SensorModel, depth: np.ndarray, masks: list[np.ndarray], f: fl
 # scan's size (their resolution_scale). The ideal sensor's clouds are the exact render in every version.
 PERCEPTION_VERSION = 3
 
+#: The sensor every entry point scans with unless told otherwise (the run spec, run_trial, the gym envs, the
+#: commands): a RealSense D415-class camera, so a library caller and a command-line user get the same numbers.
+DEFAULT_SENSOR = "realistic"
+
 
 def perception_tag(sensor: SensorModel, version: int = PERCEPTION_VERSION) -> str:
     """``"exact"`` for the ideal sensor (its clouds never change), else ``"v<version>"`` of the pipeline."""
