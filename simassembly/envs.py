@@ -28,6 +28,9 @@ the end of every step for the task's ``settle_s`` of simulated time. Reward 1.0
 and termination then; truncated after ``max_steps`` (also registered as
 ``max_episode_steps``, so the standard ``TimeLimit`` wrapper applies).
 
+Both scan with the shared default sensor (``sim/sensor.py``, ``DEFAULT_SENSOR``: the same as ``run`` and
+``run_trial``); ``sensor="ideal"`` (any preset) and ``sensor_noise_scale=K`` choose another.
+
 ``reward="dense"`` (both levels) adds a shaped reward: 1.0 on success, else
 ``-(min(t_err / 0.1 m, 1) + min(r_err / pi, 1)) / 2`` in [-1, 0] from A's error
 relative to B. Bad input never reaches MuJoCo: a constructor argument out of range
@@ -56,6 +59,7 @@ from .policies.base import PosePrediction
 from .seeding import scan_rng
 from .sim import robot
 from .sim.perception import CameraConfig, Scanner
+from .sim.sensor import DEFAULT_SENSOR, get_sensor
 from .tasks import get_task, task_names
 
 MAX_SEED = 2**31 - 1
@@ -178,19 +182,29 @@ def _new_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Rend
                                   "check MUJOCO_GL (egl, osmesa or glfw)") from exc
 
 
+def _sensor(name: str, noise_scale: float):
+    """The envs' depth cameras: a preset (``sim/sensor.py``; the shared default, as ``run`` and ``run_trial``)."""
+    import math
+
+    if isinstance(noise_scale, bool) or not isinstance(noise_scale, (int, float)) or not (math.isfinite(noise_scale) and noise_scale >= 0):
+        raise ConfigError(f"sensor_noise_scale={noise_scale!r}: must be a finite number >= 0 (0: the ideal sensor)")
+    return get_sensor(name, float(noise_scale))
+
+
 class PoseAssemblyEnv(gym.Env):
     """One trial per episode; the agent acts once with its pose estimates."""
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}
 
     def __init__(self, task: str, n_points: int = 1024, split: str = "test", render_mode: str | None = None,
-                 reward: str = "sparse"):
+                 reward: str = "sparse", sensor: str = DEFAULT_SENSOR, sensor_noise_scale: float = 1.0):
         n_points = _positive_int("n_points", n_points)
         _common_args(split, render_mode, reward)
+        self.sensor = _sensor(sensor, sensor_noise_scale)
         self.task = get_task(task)
         self.split = split
         self.reward_kind = reward
-        self.cam_cfg = CameraConfig(n_points=n_points)
+        self.cam_cfg = CameraConfig(n_points=n_points, sensor=self.sensor)
         self.render_mode = render_mode
         self.observation_space = spaces.Dict({"cloud_a": _cloud_space(n_points), "cloud_b": _cloud_space(n_points),
                                               "visible_a": spaces.Discrete(2), "visible_b": spaces.Discrete(2)})
@@ -259,8 +273,10 @@ class JointAssemblyEnv(gym.Env):
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}
 
     def __init__(self, task: str, n_points: int = 256, control_period: float = 0.1, max_steps: int = JOINT_MAX_STEPS,
-                 images: bool = False, split: str = "test", render_mode: str | None = None, reward: str = "sparse"):
+                 images: bool = False, split: str = "test", render_mode: str | None = None, reward: str = "sparse",
+                 sensor: str = DEFAULT_SENSOR, sensor_noise_scale: float = 1.0):
         n_points = _positive_int("n_points", n_points)
+        self.sensor = _sensor(sensor, sensor_noise_scale)
         self.control_period = _positive_float("control_period", control_period)
         control_dt = ExecutorConfig().control_dt
         if self.control_period < control_dt:
@@ -275,7 +291,7 @@ class JointAssemblyEnv(gym.Env):
         self.images = bool(images)
         self.render_mode = render_mode
         self.reward_kind = reward
-        self.cam_cfg = CameraConfig(width=160, height=120, n_points=n_points, cameras=("cam_left", "cam_right"))
+        self.cam_cfg = CameraConfig(width=160, height=120, n_points=n_points, cameras=("cam_left", "cam_right"), sensor=self.sensor)
         lim = 2 * np.pi
         self.action_space = spaces.Box(low=np.array([-lim] * 6 + [0.0], np.float32), high=np.array([lim] * 6 + [1.0], np.float32))
         obs = {

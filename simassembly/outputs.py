@@ -2,7 +2,8 @@
 
 * :func:`check_output_file`: a file the command will write (and may replace atomically);
 * :func:`check_output_dir`: a folder it will fill;
-* :class:`ResultsLock`: an exclusive lock so that two runs never write the same results file.
+* :class:`ResultsLock`: an exclusive lock so that two runs never write the same results file;
+* :func:`replace_atomically`, :func:`write_json_atomic`: writes that readers see whole or not at all.
 
 Every refusal is a :class:`~simassembly.errors.ConfigError` that names the flag, the path and what is
 wrong with it. Writability is probed by creating and removing a temporary file in the folder: the
@@ -12,10 +13,14 @@ permission bits say nothing for root, and nothing for read-only mounts.
 from __future__ import annotations
 
 import errno
+import json
+import math
 import os
 import stat
 import tempfile
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import IO
 
 from .errors import ConfigError
 
@@ -202,3 +207,39 @@ class ResultsLock:
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+
+# ----------------------------------------------------------------------------- atomic writes
+def to_standard_json(value: object) -> object:
+    """``value`` with every non-finite float replaced by ``None`` (JSON has no NaN or Infinity)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, Mapping):
+        return {k: to_standard_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_standard_json(v) for v in value]
+    return value
+
+
+def replace_atomically(path: Path, write: Callable[[IO], object], binary: bool = False) -> None:
+    """Write ``path`` through ``write(file)`` into a temp file beside it, fsync, then rename over it: readers
+    see old or new, never half. ``path`` must be a plain file path (the caller resolves links first)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"newline": ""})) as f:
+            os.fchmod(f.fileno(), 0o666 & ~umask)  # mkstemp's 0600 would hide results from other users
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_json_atomic(path: Path, payload: dict) -> None:
+    """``payload`` as standard JSON (no NaN), replaced atomically (:func:`replace_atomically`)."""
+    replace_atomically(path, lambda f: json.dump(to_standard_json(payload), f, indent=1, allow_nan=False))

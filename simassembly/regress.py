@@ -1,6 +1,6 @@
 """The success-rate gate for CI: rerun fixed-seed trials and compare with a checked-in baseline.
 
-    python -m simassembly.regress [--policies oracle] [--tasks cup,plug] [--baseline PATH] [--workers 2]
+    python -m simassembly.regress [--policies oracle] [--task cup,plug] [--baseline PATH] [--workers 2] [--out PATH]
 
 The baseline (default ``simassembly/data/success_baseline.json``) holds, per policy
 and task, the seed range and the success count it reached::
@@ -14,7 +14,8 @@ and task, the seed range and the success count it reached::
 A top-level key is the row's label and, unless its entry gives ``"policy"``, its policy spec (any spec
 ``run --policy`` takes: a built-in, a plugin, ``package.module:Factory``, ``remote://HOST:PORT``);
 ``"options"`` are its ``--policy-opt`` options and ``"sensor"`` its depth cameras' model (``run --sensor``,
-default ``ideal``).
+default the shared one of ``eval/spec.py``, ``realistic``). Each row is a run spec, and its trials run through
+the batch runner (``eval/batch.py``) on one pool with every other row's.
 
 A task fails the gate when its successes now fall below the baseline's by more
 than the tolerance (top level, or an entry's own ``"tolerance"``). Prints a table
@@ -34,16 +35,19 @@ from contextlib import closing
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .cli import add_out_argument, add_task_argument, tasks_of
 from .data import success_baseline
 from .errors import ConfigError, InfrastructureError, SimAssemblyError, UnknownNameError
 from .eval.backends import add_backend_arguments, check_backend, open_pool
+from .eval.batch import Batch, run_batches
 from .eval.results import INFRASTRUCTURE_FAILURES, write_json_atomic
-from .eval.runner import TrialJob, WorkerDiedError, execute_jobs
+from .eval.runner import WorkerDiedError
+from .eval.spec import RunSpec
 from .eval.trial import TrialResult
 from .outputs import check_output_file
-from .policies import PolicyOptions, check_policy_spec, make_policy, options_tuple
+from .policies import check_policy_spec, make_policy, options_tuple
 from .sim.renderer import check_gl_env, check_renderer
-from .sim.sensor import get_sensor, sensor_names
+from .sim.sensor import DEFAULT_SENSOR, sensor_names
 from .tasks import get_task, is_task_path, known_task_names
 
 DEFAULT_BASELINE = success_baseline()
@@ -53,18 +57,25 @@ _POLICY_KEYS = ("policy", "options", "sensor", "comment")
 
 @dataclass
 class GateRow:
-    """One (policy, task) line of the gate."""
+    """One (policy, task) line of the gate: its label, what it runs (a run spec) and its baseline."""
 
     policy: str  # the row's label (the baseline's key)
-    task: str
-    seed: int
-    trials: int
+    spec: RunSpec  # the task, policy spec (the label unless the entry names one), options, sensor and seeds
     baseline: int  # successes in the baseline
     tolerance: int
-    spec: str = ""  # the policy spec the trials run (the label unless the entry names one)
-    options: PolicyOptions = ()
-    sensor: str = "ideal"  # the depth cameras' model (sim/sensor.py presets)
     results: list[TrialResult] = field(default_factory=list)
+
+    @property
+    def task(self) -> str:
+        return self.spec.task
+
+    @property
+    def seed(self) -> int:
+        return self.spec.seed
+
+    @property
+    def trials(self) -> int:
+        return self.spec.trials
 
     @property
     def now(self) -> int:
@@ -120,7 +131,7 @@ def load_baseline(path: Path, policies: list[str] | None = None, tasks: list[str
             raise ConfigError(f"{path}: {pol}.options = {opts!r}: expected an object of option -> value")
         options = options_tuple(opts)
         spec = str(entry.get("policy", pol))
-        sensor = entry.get("sensor", "ideal")
+        sensor = entry.get("sensor", DEFAULT_SENSOR)
         if sensor not in sensor_names():
             raise UnknownNameError(f"sensor in {path.name} ({pol})", sensor, sensor_names())
         pol_tasks = [k for k in entry if k not in _POLICY_KEYS]
@@ -138,44 +149,25 @@ def load_baseline(path: Path, policies: list[str] | None = None, tasks: list[str
             if not isinstance(e, dict) or set(e) - {"seed", "trials", "successes", "tolerance"}:
                 raise ConfigError(f"{where} = {e!r}: expected {{seed, trials, successes[, tolerance]}}")
             n = _int(e.get("trials"), f"{where}.trials", 1)
-            rows.append(GateRow(policy=pol, task=t, seed=_int(e.get("seed", 0), f"{where}.seed", 0), trials=n,
-                                baseline=_int(e.get("successes"), f"{where}.successes", 0, n),
-                                tolerance=_int(e.get("tolerance", tol), f"{where}.tolerance", 0), spec=spec, options=options,
-                                sensor=sensor))
+            run = RunSpec(task=t, policy=spec, policy_options=options, sensor=sensor, trials=n,
+                          seed=_int(e.get("seed", 0), f"{where}.seed", 0))
+            rows.append(GateRow(policy=pol, spec=run, baseline=_int(e.get("successes"), f"{where}.successes", 0, n),
+                                tolerance=_int(e.get("tolerance", tol), f"{where}.tolerance", 0)))
     return rows
 
 
 def run_gate(rows: list[GateRow], workers: int | None, progress: bool = True, backend: str = "local",
              address: str | None = None) -> None:
-    """Run every row's trials in one pool of ``backend``; fills ``row.results`` in seed order."""
+    """Run every row's trials in one pool of ``backend`` (the batch runner, nothing stored); fills
+    ``row.results`` in seed order."""
     specs = {row.task: get_task(row.task) for row in rows}  # a malformed task file fails before the pool starts
-    for spec, options, task in {(row.spec, row.options, row.task) for row in rows}:  # so do a bad policy, option, checkpoint
-        make_policy(spec, task=task, options=options).close()
-    jobs, owner = [], {}
-    for row in rows:
-        for s in range(row.seed, row.seed + row.trials):
-            job = TrialJob(specs[row.task], row.spec, s, "test", row.options, sensor=get_sensor(row.sensor))
-            jobs.append(job)
-            owner[job] = row
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(jobs), desc="regress", unit="trial", file=sys.stderr)
-
-    def record(job: TrialJob, r: TrialResult) -> None:
-        owner[job].results.append(r)
-        if bar is not None:
-            bar.update(1)
-
-    try:
-        with closing(open_pool(backend, workers, address)) as pool:
-            execute_jobs(jobs, workers, record, pool=pool)
-    finally:
-        if bar is not None:
-            bar.close()
-    for row in rows:
-        row.results.sort(key=lambda r: r.seed)
+    for run in {row.spec for row in rows}:  # so do a bad policy, option, checkpoint
+        make_policy(run.policy, task=run.task, options=run.policy_options).close()
+    batches = [Batch(specs[row.task], row.spec, label=row.policy) for row in rows]
+    with closing(open_pool(backend, workers, address)) as pool:
+        run_batches(batches, pool, progress="regress" if progress else None)
+    for row, batch in zip(rows, batches, strict=True):
+        row.results = sorted(batch.results.values(), key=lambda r: r.seed)
 
 
 def detectable_drop(baseline: int, trials: int, tolerance: int, power: float = 0.95) -> float:
@@ -196,13 +188,13 @@ def detectable_drop(baseline: int, trials: int, tolerance: int, power: float = 0
 
 
 def format_gate(rows: list[GateRow]) -> str:
-    head = (f"{'task':<8} {'policy':<19} {'seeds':<9} {'baseline':>8} {'now':>6} {'delta':>5} {'tol':>3} "
+    head = (f"{'task':<8} {'policy':<19} {'sensor':<10} {'seeds':<9} {'baseline':>8} {'now':>6} {'delta':>5} {'tol':>3} "
             f"{'detects':>8}  verdict")
     lines = [head, "-" * len(head)]
     for r in rows:
         seeds = f"{r.seed}..{r.seed + r.trials - 1}"
         drop = detectable_drop(r.baseline, r.trials, r.tolerance)
-        lines.append(f"{r.task:<8} {r.policy:<19} {seeds:<9} {f'{r.baseline}/{r.trials}':>8} {f'{r.now}/{r.trials}':>6} "
+        lines.append(f"{r.task:<8} {r.policy:<19} {r.spec.sensor:<10} {seeds:<9} {f'{r.baseline}/{r.trials}':>8} {f'{r.now}/{r.trials}':>6} "
                      f"{r.now - r.baseline:>+5d} {r.tolerance:>3} {f'-{100 * drop:.0f} pt':>8}  {r.verdict}")
     lines.append("detects: the smallest drop of the true success rate that this row's trials catch with 95% probability")
     for r in rows:
@@ -228,25 +220,25 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m simassembly.regress", description="Success-rate gate against a baseline.")
     p.add_argument("--baseline", type=Path, default=DEFAULT_BASELINE, help=f"baseline JSON [{DEFAULT_BASELINE.name}]")
     p.add_argument("--policies", default=None, help="comma-separated policies [all in the baseline]")
-    p.add_argument("--tasks", default=None, help="comma-separated tasks [all in the baseline]")
+    add_task_argument(p, "tasks to gate [all in the baseline]")
     add_backend_arguments(p, default_workers=2)
-    p.add_argument("--json", type=Path, default=None, help="also write the gate's rows and trials here")
+    add_out_argument(p, "also write the gate's rows and trials here", old=("--json",), type=Path, default=None)
     p.add_argument("--update", action="store_true", help="write the measured successes into the baseline file")
     a = p.parse_args(argv)
     try:
         check_backend(a.backend, a.workers, a.address)
-        tasks = _names(a.tasks)
+        tasks = tasks_of(a) or None
         if tasks is not None:  # a task file by path counts by its name, which the baseline's entries use
             tasks = [get_task(t).name if is_task_path(t) else t for t in tasks]
         rows = load_baseline(a.baseline, _names(a.policies), tasks)
         if not rows:
             raise ConfigError(f"{a.baseline}: no (policy, task) entries to run")
         # outputs and the renderer are checked before the gate runs, so a pass is never followed by a crash
-        json_path = check_output_file(a.json, "--json") if a.json else None
+        json_path = check_output_file(a.out, "--out") if a.out else None
         if a.update:
             check_output_file(a.baseline, "--update (the baseline file)")
         check_gl_env(rendering=False)
-        if any(r.spec not in ("oracle", "noisy-oracle") for r in rows):
+        if any(r.spec.policy not in ("oracle", "noisy-oracle") for r in rows):
             check_renderer()
         t0 = time.perf_counter()
         run_gate(rows, a.workers, backend=a.backend, address=a.address)
@@ -266,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
           f"({a.workers or 'all'} workers{', on Ray' if a.backend == 'ray' else ''}): {'FAILED' if failed else 'passed'}")
     if json_path is not None:
         write_json_atomic(json_path, {"baseline": str(a.baseline), "passed": not failed, "rows": [
-            {"task": r.task, "policy": r.policy, "seed": r.seed, "trials": r.trials, "baseline": r.baseline,
+            {"task": r.task, "policy": r.policy, "sensor": r.spec.sensor, "seed": r.seed, "trials": r.trials, "baseline": r.baseline,
              "now": r.now, "tolerance": r.tolerance, "verdict": r.verdict, "trials_detail": [x.to_json() for x in r.results]}
             for r in rows]})
     if a.update:

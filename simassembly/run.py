@@ -1,10 +1,12 @@
 """The CLI: N seeded robot trials of one task and policy, a table, the success rate and its lower bound.
 
     python -m simassembly.run --task bread|PATH.toml | --pairs DIR  --trials 10 [--policy SPEC [--policy-opt KEY=VALUE ...]]
-        [--seed S] [--json PATH] [--resume] [--workers N] [--backend local|ray [--address HOST:PORT]]
+        [--seed S] [--out PATH [--resume | --fresh]] [--workers N] [--backend local|ray [--address HOST:PORT]]
         [--on-policy-error stop|continue] [--sensor NAME [--sensor-noise-scale K]] [--outline-refinement on|off]
         [--video DIR [--video-camera CAM] [--video-size WxH] [--video-fps F]] [--report DIR]
 
+The flags that say what runs (policy, its options, sensor, refinement, split, seeds) are built from the run
+spec's fields (``eval/spec.py``), so every command that runs trials spells and defaults them the same way.
 ``--policy`` defaults to ``twobytwo``, the paper's network; ``oracle`` (the true poses) measures the
 pipeline's own ceiling. ``--sensor`` defaults to ``realistic``, a RealSense D415-class depth camera
 (``sim/sensor.py``); ``ideal`` is the exact render. A spec may also name an installed plugin, ``package.module:Factory`` or
@@ -14,10 +16,11 @@ policy fails (it raised, returned a non-rigid pose, its server went away) is a `
 excluded from the success rate; ``--on-policy-error stop`` (the default) then ends the run (exit 1,
 finished trials kept, ``--resume`` runs the rest), ``continue`` goes on.
 
-Trial i uses seed S+i (shape ``test_seeds[(S+i) % n_test]``). With ``--json``
-the results file is rewritten atomically after every trial, so an interrupted
-(Ctrl-C) or killed run keeps what finished, and ``--resume`` runs only the seeds
-the file lacks; it refuses a file written for another task, policy or config.
+Trial i uses seed S+i (shape ``test_seeds[(S+i) % n_test]``). With ``--out`` (old spelling ``--json``) the
+results file, a trial store (``eval/store.py``), is rewritten atomically after every trial, so an interrupted
+(Ctrl-C) or killed run keeps what finished, and ``--resume`` runs only the seeds the file lacks; it refuses a
+file written for another task, policy, sensor, model or pipeline version. An existing file is refused unless
+``--resume`` continues it or ``--fresh`` starts it over.
 ``--workers N`` runs trials in N processes (this one and N-1 spawned workers, each building its
 own policy); ``--backend ray`` runs them on N Ray actors instead (default: every CPU of the
 cluster), on a local Ray instance or, with ``--address``, on a running cluster. Results are the
@@ -36,35 +39,49 @@ import shlex
 import statistics
 import sys
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+from .cli import add_fresh_argument, add_out_argument
 from .errors import ConfigError, InfrastructureError, SimAssemblyError, UnknownNameError
 from .eval.backends import add_backend_arguments, check_backend, open_pool
+from .eval.batch import Batch, run_batches
 from .eval.report import check_report_dir, write_report
-from .eval.results import INFRASTRUCTURE_FAILURES, counted, format_table, load_results, summarize, task_file_digest, write_json_atomic
-from .eval.runner import ON_POLICY_ERROR, RunConfig, TrialJob, TrialPool, WorkerDiedError, execute_jobs
-from .eval.trial import SPLITS, TrialResult, trial_shape_seed
-from .outputs import ResultsLock, check_output_file
-from .policies import make_policy, parse_policy_options, policy_choices
+from .eval.results import INFRASTRUCTURE_FAILURES, counted, format_table, open_run_store, summarize, trial_from_json
+from .eval.runner import ON_POLICY_ERROR, TrialPool, WorkerDiedError
+from .eval.spec import RunSpec, add_spec_arguments, spec_from_args
+from .eval.trial import TrialResult, trial_shape_seed
+from .outputs import check_output_file
+from .policies import make_policy
 from .sim.renderer import check_gl_env, check_renderer
-from .sim.sensor import SensorModel, get_sensor, sensor_names
 from .sim.video import check_video_dir
 from .tasks import get_task, task_choices
 from .tasks.loader import pairs_task
-from .tasks.outline import task_outline
 
 EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_FAILED = 2, 130, 1
-PAIRS_PREFIX = "pairs:"  # RunConfig.task of a --pairs run until the folder is read
 
 
 class PolicyStopped(SimAssemblyError):
     """A trial ended in ``policy_error`` and the run was asked to stop on it."""
 
 
-# ----------------------------------------------------------------------------- argv -> config
-def parse_args(argv: list[str] | None) -> tuple[RunConfig, dict, str | None]:
-    """argv -> the run's config, the video settings (validated by :func:`validate`) and the --report folder."""
+@dataclass(frozen=True)
+class RunSettings:
+    """How a run goes, beside what it asks for (the spec): none of it changes a trial's outcome."""
+
+    out: str | None = None  # the results file
+    resume: bool = False
+    fresh: bool = False
+    pairs: str | None = None  # a folder of mesh pairs instead of a task
+    workers: int | None = 1  # None: the backend's default (Ray: every CPU of the cluster)
+    backend: str = "local"
+    address: str | None = None
+    on_policy_error: str = "stop"
+    report: str | None = None
+
+
+# ----------------------------------------------------------------------------- argv -> spec and settings
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
     from .sim.scene import CAMERAS
 
     p = argparse.ArgumentParser(prog="python -m simassembly.run", description="Robot assembly trials in MuJoCo.")
@@ -72,24 +89,13 @@ def parse_args(argv: list[str] | None) -> tuple[RunConfig, dict, str | None]:
     which.add_argument("--task", help=f"one of: {task_choices()}; or PATH.toml, a task file anywhere")
     which.add_argument("--pairs", metavar="DIR", help="a folder of mesh pair folders instead of a task: trial seed s uses "
                        "the pair folder test[s %% n] of the folders in sorted order (docs/guides/own_objects.md, \"Mesh pairs\")")
-    p.add_argument("--policy", default="twobytwo",
-                   help=f"one of: {', '.join(policy_choices())}; or package.module:Factory, or remote://HOST:PORT [twobytwo]")
-    p.add_argument("--policy-opt", action="append", default=[], metavar="KEY=VALUE", help="a policy option (repeatable)")
-    p.add_argument("--trials", type=int, default=10, help="number of trials [10]")
-    p.add_argument("--seed", type=int, default=0, help="base seed; trial i uses seed+i [0]")
-    p.add_argument("--split", default="test", help=f"shape split, one of {', '.join(SPLITS)} [test]")
-    p.add_argument("--sensor", default="realistic",
-                   help=f"the depth cameras' model, one of {', '.join(sensor_names())} [realistic]")
-    p.add_argument("--sensor-noise-scale", type=float, default=1.0, metavar="K",
-                   help="factor on every noise magnitude of --sensor, >= 0; 0 is the ideal sensor [1]")
-    p.add_argument("--outline-refinement", default="on", choices=("on", "off"), help="turn A's estimate onto the sides of its outline seen from "
-                   "above, where the task's family promises one (docs/design.md, \"Estimate refinement\"); off: plan "
-                   "with the policy's estimate as given. One of on, off [on]")
+    add_spec_arguments(p)
     p.add_argument("--pose-noise", default=None, help="noisy-oracle error MM,DEG (= --policy-opt pose_noise=MM,DEG) [30,20]")
     p.add_argument("--checkpoint", default=None, help="learned policies: checkpoint file (= --policy-opt checkpoint=PATH) "
                    "[policies/<policy>/<task>.pt]")
-    p.add_argument("--json", default=None, help="write results here (rewritten atomically after each trial)")
-    p.add_argument("--resume", action="store_true", help="continue the run in --json: only the seeds it lacks")
+    add_out_argument(p, "the results file, rewritten atomically after each trial (eval/store.py)", old=("--json",))
+    p.add_argument("--resume", action="store_true", help="continue the run in --out: only the seeds it lacks")
+    add_fresh_argument(p, "start --out over when it exists (without --resume or --fresh an existing file is refused)")
     add_backend_arguments(p, default_workers=None)
     p.add_argument("--on-policy-error", default="stop", help=f"one of {', '.join(ON_POLICY_ERROR)} [stop]")
     p.add_argument("--video", default=None, metavar="DIR", help="write DIR/<task>_<policy>_seed<S>.mp4 per trial")
@@ -99,49 +105,46 @@ def parse_args(argv: list[str] | None) -> tuple[RunConfig, dict, str | None]:
     p.add_argument("--report", default=None, metavar="DIR", help="write an HTML report DIR/index.html of the run")
     p.add_argument("--no-video-wrist", dest="video_wrist", action="store_false", help="scene camera only, no wrist view")
     p.add_argument("--video-msaa", type=int, default=0, help="multisamples per pixel, 0..8 (4: smoother, ~2x slower) [0]")
-    a = p.parse_args(argv)
-    opts = list(a.policy_opt)
+    return p.parse_args(argv)
+
+
+def validate(a: argparse.Namespace) -> tuple[RunSpec, RunSettings, object]:
+    """Every flag checked before anything runs or any file is written: the spec (its task resolved later), the
+    settings, and the video spec (None without ``--video``)."""
+    opts = list(a.spec_policy_options or [])
     for key, value in (("pose_noise", a.pose_noise), ("checkpoint", a.checkpoint)):  # shorthands of --policy-opt
         if value is not None:
             opts.append(f"{key}={value}")
-    task = a.task if a.task is not None else PAIRS_PREFIX + a.pairs
-    cfg = RunConfig(task=task, policy=a.policy, policy_options=(*opts,), trials=a.trials, seed=a.seed,  # type: ignore[arg-type]
-                    split=a.split, json=a.json, resume=a.resume, workers=a.workers, on_policy_error=a.on_policy_error,
-                    backend=a.backend, address=a.address, sensor=a.sensor, sensor_noise_scale=a.sensor_noise_scale,
-                    outline_refinement=a.outline_refinement == "on")
+    a.spec_policy_options = opts
+    spec = spec_from_args(a, task=a.task or "")
+    how = RunSettings(out=a.out, resume=a.resume, fresh=a.fresh, pairs=a.pairs, workers=a.workers, backend=a.backend,
+                      address=a.address, on_policy_error=a.on_policy_error, report=a.report)
+    check_backend(how.backend, how.workers, how.address)
+    if how.backend == "local" and how.workers is None:
+        how = replace(how, workers=1)
+    if how.on_policy_error not in ON_POLICY_ERROR:
+        raise UnknownNameError("--on-policy-error", how.on_policy_error, ON_POLICY_ERROR)
+    if how.resume and how.fresh:
+        raise ConfigError("--resume and --fresh: continue the results file, or start it over, not both")
+    if how.resume and not how.out:
+        raise ConfigError("--resume needs --out PATH: the results file to continue")
+    if how.out and Path(how.out).is_dir():
+        raise ConfigError(f"--out {how.out}: is a folder; give a file path, e.g. {Path(how.out) / 'results.json'}")
     video = dict(directory=a.video, camera=a.video_camera, size=a.video_size, fps=a.video_fps, wrist=a.video_wrist, msaa=a.video_msaa)
-    return cfg, video, a.report
+    return spec, how, video_spec(video) if video.get("directory") else None
 
 
-def validate(cfg: RunConfig, video: dict) -> tuple[RunConfig, object]:
-    """Every flag checked before anything runs or any file is written; returns the config with its policy
-    options parsed, and the video spec (None without ``--video``)."""
-    cfg = replace(cfg, policy_options=parse_policy_options(cfg.policy_options))
-    if cfg.trials < 1:
-        raise ConfigError(f"--trials {cfg.trials}: must be >= 1")
-    if cfg.seed < 0:
-        raise ConfigError(f"--seed {cfg.seed}: must be >= 0")
-    if cfg.split not in SPLITS:
-        raise UnknownNameError("split", cfg.split, SPLITS)
-    run_sensor(cfg)
-    check_backend(cfg.backend, cfg.workers, cfg.address)
-    if cfg.backend == "local" and cfg.workers is None:
-        cfg = replace(cfg, workers=1)
-    if cfg.on_policy_error not in ON_POLICY_ERROR:
-        raise UnknownNameError("--on-policy-error", cfg.on_policy_error, ON_POLICY_ERROR)
-    if cfg.resume and not cfg.json:
-        raise ConfigError("--resume needs --json PATH: the results file to continue")
-    if cfg.json and Path(cfg.json).is_dir():
-        raise ConfigError(f"--json {cfg.json}: is a folder; give a file path, e.g. {Path(cfg.json) / 'results.json'}")
-    return cfg, (video_spec(video) if video.get("directory") else None)
-
-
-def run_sensor(cfg: RunConfig) -> SensorModel:
-    """The depth cameras' model of ``--sensor`` and ``--sensor-noise-scale``; ConfigError names a bad one."""
-    k = cfg.sensor_noise_scale
-    if not (math.isfinite(k) and k >= 0):
-        raise ConfigError(f"--sensor-noise-scale {k}: must be a finite number >= 0 (0: the ideal sensor)")
-    return get_sensor(cfg.sensor, k)
+def load_task(spec: RunSpec, how: RunSettings):
+    """The run's task: a name, a task file anywhere, or (``--pairs``) a folder of mesh pairs, every pair the
+    trials use read before the first one."""
+    if how.pairs is None:
+        return get_task(spec.task)
+    task = pairs_task(Path(how.pairs))
+    if not (task.test_seeds if spec.split == "test" else task.train_seeds):
+        raise ConfigError(f"--split {spec.split}: {how.pairs} has no {spec.split} pairs (name them in its pairs.toml's [split])")
+    for shape_seed in sorted({trial_shape_seed(task, s, spec.split) for s in spec.seeds}):
+        task.make_pair(shape_seed)
+    return task
 
 
 def video_spec(v: dict):
@@ -160,44 +163,33 @@ def video_spec(v: dict):
 
 # ----------------------------------------------------------------------------- main
 def main(argv: list[str] | None = None) -> int:
-    raw_cfg, video, report = parse_args(argv)
-    policy, lock, pool = None, None, None
+    a = parse_args(argv)
+    policy, store, pool = None, None, None
     try:
-        cfg, vspec = validate(raw_cfg, video)
-        report_dir = check_report_dir(report) if report else None
-        if cfg.backend == "local":  # spawned workers import and warm up while the task and the policy load
-            pool = open_pool("local", cfg.workers)
-        if cfg.task.startswith(PAIRS_PREFIX):  # --pairs DIR: every pair the trials use is read before the first one
-            task = pairs_task(Path(cfg.task[len(PAIRS_PREFIX):]))
-            cfg = replace(cfg, task=task.name)
-            if not (task.test_seeds if cfg.split == "test" else task.train_seeds):
-                raise ConfigError(f"--split {cfg.split}: {cfg.task[len(PAIRS_PREFIX):]} has no {cfg.split} pairs "
-                                  "(name them in its pairs.toml's [split])")
-            for shape_seed in sorted({trial_shape_seed(task, s, cfg.split) for s in range(cfg.seed, cfg.seed + cfg.trials)}):
-                task.make_pair(shape_seed)
-        else:  # a name, or a path to a task file anywhere: the run, its results and its policy know the task's name
-            task = get_task(cfg.task)
-            cfg = replace(cfg, task=task.name)
-        policy = make_policy(cfg.policy, task=cfg.task, options=cfg.policy_options)  # fails before any trial
+        spec, how, vspec = validate(a)
+        report_dir = check_report_dir(how.report) if how.report else None
+        if how.backend == "local":  # spawned workers import and warm up while the task and the policy load
+            pool = open_pool("local", how.workers)
+        task = load_task(spec, how)
+        spec = replace(spec, task=task.name)  # the run, its results and its policy know the task by its name
+        policy = make_policy(spec.policy, task=spec.task, options=spec.policy_options)  # fails before any trial
         # rendering faults are the machine's, not results: the scan (any policy but the oracles) and the videos
         # need the offscreen renderer, so it is started once now
         check_gl_env(rendering=False)
         if vspec is not None or not policy.uses_ground_truth:
             check_renderer()
-        json_path = check_output_file(cfg.json, "--json") if cfg.json else None  # a link is written through
+        out_path = check_output_file(how.out, "--out") if how.out else None  # a link is written through
         if vspec is not None:
             check_video_dir(vspec.directory)
-        sha = task_file_digest(task)
         fingerprint = policy.fingerprint
-        if json_path is not None:
-            lock = ResultsLock(json_path).acquire()  # a second run writing this file is refused
-        done = load_results(json_path, cfg, sha, fingerprint, outline_applies=task_outline(task) is not None) if cfg.resume else []
+        if out_path is not None:
+            store = open_run_store(out_path, spec, task, fingerprint, resume=how.resume, fresh=how.fresh)  # locked
         if pool is None:  # Ray starts (or joins) last: seconds, and only for a run that will happen
-            pool = open_pool(cfg.backend, cfg.workers, cfg.address)
-            cfg = replace(cfg, workers=pool.workers)
+            pool = open_pool(how.backend, how.workers, how.address)
+            how = replace(how, workers=pool.workers)
     except SimAssemblyError as exc:
-        if lock is not None:
-            lock.release()
+        if store is not None:
+            store.close()
         if pool is not None:
             pool.close()
         print(f"error: {exc}", file=sys.stderr)
@@ -210,78 +202,69 @@ def main(argv: list[str] | None = None) -> int:
         if policy is not None:
             policy.close()  # the trials build their own (in each worker)
     try:
-        return _run(cfg, task, vspec, json_path, done, sha, fingerprint, pool, report_dir,
+        batch = Batch(task, spec, store)
+        return _run(batch, how, vspec, fingerprint, pool, report_dir,
                     shlex.join(["python", "-m", "simassembly.run", *(sys.argv[1:] if argv is None else argv)]))
     finally:
         try:
             pool.close()
         finally:
-            if lock is not None:
-                lock.release()
+            if store is not None:
+                store.close()
 
 
-def _run(cfg: RunConfig, task, vspec, json_path: Path | None, done: list[TrialResult], sha: str | None,
-         fingerprint: str | None, pool: TrialPool, report_dir: Path | None = None, command: str = "") -> int:
-    """The trials of a validated run; results rewritten into ``json_path`` after each one, the report (if asked)
-    written at the end."""
-    from tqdm import tqdm
-
-    if json_path is not None and not cfg.resume and json_path.exists():
-        print(f"note: overwriting {cfg.json} (use --resume to continue it)", file=sys.stderr)
-    have = {r.seed for r in done}
-    sensor = run_sensor(cfg)
-    jobs = (TrialJob(task, cfg.policy, s, cfg.split, cfg.policy_options, vspec, sensor=sensor,
-                     outline_refinement=cfg.outline_refinement)
-            for s in range(cfg.seed, cfg.seed + cfg.trials) if s not in have)
-    if cfg.resume:
-        print(f"resuming {cfg.json}: {len(done)} of {cfg.trials} trials done, {cfg.trials - len(done)} to run", file=sys.stderr)
+def _run(batch: Batch, how: RunSettings, vspec, fingerprint: str | None, pool: TrialPool, report_dir: Path | None = None,
+         command: str = "") -> int:
+    """The trials of a validated run; its results file rewritten after each one, the report (if asked) at the end."""
+    spec, store = batch.spec, batch.store
+    done = [trial_from_json(r, f"{how.out}") for r in store.records] if store is not None else []
     results: list[TrialResult] = list(done)
-    t0 = time.perf_counter()
-    bar = tqdm(total=cfg.trials, initial=len(done), desc=f"{cfg.task}/{cfg.policy}", unit="trial", file=sys.stderr)
 
-    def record(job: TrialJob, r: TrialResult) -> None:
+    def summary() -> dict:
+        return summarize(spec, results, batch.task.sha256, fingerprint)
+
+    def keep(b: Batch, cell, r: TrialResult) -> None:
         results.append(r)
-        bar.update(1)
-        scored = counted(results)
-        bar.set_postfix_str(f"{sum(x.success for x in scored)}/{len(scored)} ok")
-        if json_path is not None:
-            write_json_atomic(json_path, summarize(cfg, results, sha, fingerprint))
-        if r.failure in INFRASTRUCTURE_FAILURES and cfg.on_policy_error == "stop":
+        if store is not None:
+            store.extra = {k: v for k, v in summary().items() if k != "trials"}
+        if r.failure in INFRASTRUCTURE_FAILURES and how.on_policy_error == "stop":
             raise PolicyStopped(f"seed {r.seed}: {r.failure}: {r.detail}")
 
-    if json_path is not None and len(done) == cfg.trials:
-        write_json_atomic(json_path, summarize(cfg, results, sha, fingerprint))
+    if how.resume:
+        print(f"resuming {how.out}: {len(done)} of {spec.trials} trials done, {spec.trials - len(done)} to run", file=sys.stderr)
+    if store is not None:
+        store.extra = {k: v for k, v in summary().items() if k != "trials"}
+        store.save()
+    t0 = time.perf_counter()
     try:
-        execute_jobs(jobs, cfg.workers, record, pool=pool)
+        run_batches([batch], pool, keep, video=vspec, progress=f"{spec.task}/{spec.policy}")
     except OSError as exc:  # e.g. the results file's folder is not writable
-        bar.close()
         print(f"\nerror: cannot write results: {exc}", file=sys.stderr)
         return EXIT_FAILED
     except (KeyboardInterrupt, WorkerDiedError, PolicyStopped, InfrastructureError) as exc:
-        bar.close()
-        if json_path is not None:  # an interrupt can land between a trial's end and its write: keep every one
-            try:
-                write_json_atomic(json_path, summarize(cfg, results, sha, fingerprint))
-            except OSError as write_exc:
-                print(f"\nerror: cannot write results: {write_exc}", file=sys.stderr)
-        _write_report(report_dir, summarize(cfg, results, sha, fingerprint), vspec, command)  # after the results file
-        kept = f" and kept in {cfg.json}; continue with the same command plus --resume" if cfg.json else " (no --json: not kept)"
+        _write_report(report_dir, summary(), vspec, command)  # after the results file (the batch runner saved it)
+        kept = f" and kept in {how.out}; continue with the same command plus --resume" if how.out else " (no --out: not kept)"
         why = ("interrupted" if isinstance(exc, KeyboardInterrupt) else
                f"stopped: the policy failed ({exc}); --on-policy-error continue would go on" if isinstance(exc, PolicyStopped)
                else f"stopped: the machine failed, not the robot ({exc})" if isinstance(exc, InfrastructureError)
                else f"error: {exc}")
-        n_done = len(counted(results))
-        print(f"\n{why}: {n_done} of {cfg.trials} trials finished{kept}", file=sys.stderr)
+        print(f"\n{why}: {len(counted(results))} of {spec.trials} trials finished{kept}", file=sys.stderr)
         return EXIT_INTERRUPTED if isinstance(exc, KeyboardInterrupt) else EXIT_FAILED
-    bar.close()
     results.sort(key=lambda r: r.seed)
-    s = summarize(cfg, results, sha, fingerprint)
+    s = summary()
     print(format_table(results))
+    _print_summary(spec, how, s, results, vspec, time.perf_counter() - t0)
+    if not _write_report(report_dir, s, vspec, command):
+        return EXIT_FAILED
+    return EXIT_FAILED if s["n_infrastructure_failures"] else 0
+
+
+def _print_summary(spec: RunSpec, how: RunSettings, s: dict, results: list[TrialResult], vspec, seconds: float) -> None:
     rate = f"{100 * s['success_rate']:.0f}%" if s["success_rate"] is not None else "no scored trial"
-    print(f"\n{cfg.task} / {cfg.policy}: {s['successes']}/{s['n_trials']} successes "
+    print(f"\n{spec.task} / {spec.policy} / sensor {spec.sensor}: {s['successes']}/{s['n_trials']} successes "
           f"({rate}), 95% lower bound {100 * s['success_lower_bound_95']:.0f}% "
-          f"[{time.perf_counter() - t0:.0f} s{f', {cfg.workers} workers' if cfg.workers > 1 else ''}"
-          f"{', on Ray' if cfg.backend == 'ray' else ''}]")
+          f"[{seconds:.0f} s{f', {how.workers} workers' if how.workers > 1 else ''}"
+          f"{', on Ray' if how.backend == 'ray' else ''}]")
     latencies = sorted(1000 * r.timings["predict"] for r in results if "predict" in r.timings)
     if latencies:
         print(f"policy latency: median {statistics.median(latencies):.0f} ms, max {latencies[-1]:.0f} ms per trial")
@@ -295,9 +278,6 @@ def _run(cfg: RunConfig, task, vspec, json_path: Path | None, done: list[TrialRe
             print(f"videos: {len(ran)} in {vspec.directory}, rendering {per:.1f} s per trial")
     if any(not math.isfinite(r.t_err_mm) for r in counted(results)):
         print("warning: some final errors are not finite", file=sys.stderr)
-    if not _write_report(report_dir, s, vspec, command):
-        return EXIT_FAILED
-    return EXIT_FAILED if s["n_infrastructure_failures"] else 0
 
 
 def _write_report(report_dir: Path | None, summary: dict, vspec, command: str) -> bool:

@@ -179,27 +179,27 @@ def test_the_refine_stage_turns_onto_the_outline_before_the_placement_prior(monk
 
 def test_run_flag_and_resume_key(tmp_path, capsys):
     from simassembly.eval.results import load_results, summarize, write_json_atomic
-    from simassembly.eval.runner import RunConfig
+    from simassembly.eval.spec import RunSpec
     from simassembly.run import main as run_main
 
     with pytest.raises(SystemExit) as exit_:
         run_main(["--task", "plug", "--trials", "1", "--outline-refinement", "maybe"])
-    assert exit_.value.code == 2 and "'on', 'off'" in capsys.readouterr().err
+    assert exit_.value.code == 2 and "maybe" in (err := capsys.readouterr().err) and "on, off" in err
     path = tmp_path / "r.json"
     for task, applies in (("plug", True), ("cup", False)):
-        on, off = RunConfig(task=task, policy="oracle"), RunConfig(task=task, policy="oracle", outline_refinement=False)
+        on, off = RunSpec(task=task, policy="oracle"), RunSpec(task=task, policy="oracle", outline_refinement=False)
         write_json_atomic(path, summarize(on, []))
         assert json.loads(path.read_text())["config"]["outline_refinement"] is True
-        assert load_results(path, on, None, outline_applies=applies) == []
+        assert load_results(path, on, _task_of(on)) == []
         old = json.loads(path.read_text())
         del old["config"]["outline_refinement"]  # written before the refinement: it planned with the raw estimate
         path.write_text(json.dumps(old))
         if applies:
             with pytest.raises(ConfigError, match="outline_refinement: False in the file, True now"):
-                load_results(path, on, None, outline_applies=True)
+                load_results(path, on, _task_of(on))
         else:
-            assert load_results(path, on, None, outline_applies=False) == []  # the refinement never acts on it
-        assert load_results(path, off, None, outline_applies=applies) == []
+            assert load_results(path, on, _task_of(on)) == []  # the refinement never acts on it
+        assert load_results(path, off, _task_of(off)) == []
 
 
 @pytest.mark.slow
@@ -221,3 +221,9 @@ def test_a_turned_estimate_fails_without_the_refinement_and_succeeds_with_it():
     assert outcomes[False].pred_err_a_deg == outcomes[True].pred_err_a_deg > 20.0  # the policy's own error, both ways
     assert not outcomes[False].success and np.isnan(outcomes[False].outline_turn_deg)
     assert outcomes[True].success and abs(outcomes[True].outline_turn_deg) > 20.0
+
+
+def _task_of(spec):
+    from simassembly.tasks import get_task
+
+    return get_task(spec.task)

@@ -12,7 +12,7 @@ import pytest
 
 import simassembly.eval.runner as runner
 from simassembly.eval.results import summarize, task_file_digest, write_json_atomic
-from simassembly.eval.runner import RunConfig
+from simassembly.eval.spec import RunSpec
 from simassembly.eval.trial import TrialResult, failed_result
 from simassembly.policies import make_policy, parse_policy_options
 from simassembly.run import main as run_main
@@ -79,7 +79,7 @@ def test_an_unknown_option_of_a_plugin_is_refused(outside, capsys):
 def test_resume_is_keyed_by_policy_options_and_fingerprint(tmp_path, outside, capsys):
     out = tmp_path / "r.json"
     task = get_task("bread")
-    cfg = RunConfig(task="bread", policy=outside, policy_options=(("tag", "a"),), trials=3)
+    cfg = RunSpec(task="bread", policy=outside, policy_options=(("tag", "a"),), trials=3)
     rs = [failed_result(task, outside, 0, "test", "dropped", "from the file")]
     write_json_atomic(out, summarize(cfg, rs, task_file_digest(task), "flaky-v1"))
     before = out.read_text()
@@ -106,7 +106,7 @@ def test_resume_is_keyed_by_policy_options_and_fingerprint(tmp_path, outside, ca
 def test_resume_type_checks_every_trial_and_never_rewrites_a_bad_file(tmp_path, capsys, mutate, needle):
     out = tmp_path / "r.json"
     task = get_task("bread")
-    cfg = RunConfig(task="bread", policy="oracle", trials=2)
+    cfg = RunSpec(task="bread", policy="oracle", trials=2)
     payload = summarize(cfg, [failed_result(task, "oracle", 0, "test", "dropped", "x")], task_file_digest(task))
     mutate(payload["trials"][0])
     out.write_text(json.dumps(payload))  # bare NaN/Infinity tokens included: what a hostile or old file holds
@@ -118,7 +118,7 @@ def test_resume_type_checks_every_trial_and_never_rewrites_a_bad_file(tmp_path, 
 
 def test_results_files_are_standard_json(tmp_path):
     task = get_task("bread")
-    cfg = RunConfig(task="bread", policy="oracle", trials=1)
+    cfg = RunSpec(task="bread", policy="oracle", trials=1)
     out = tmp_path / "r.json"
     write_json_atomic(out, summarize(cfg, [failed_result(task, "oracle", 0, "test", "internal_error", "x")], None))
     data = _no_nan(out.read_text())
@@ -183,7 +183,7 @@ def test_pose_noise_shorthand_is_the_policy_option(tmp_path):
 
 
 def test_default_policy_is_the_network():
-    assert RunConfig(task="bread").policy == "twobytwo"
+    assert RunSpec(task="bread").policy == "twobytwo"
     p = make_policy("twobytwo", task="bread")
     assert p.name == "twobytwo" and not p.uses_ground_truth
     assert isinstance(p.fingerprint, str) and len(p.fingerprint) == 64  # the checkpoint's SHA-256

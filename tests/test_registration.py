@@ -192,24 +192,24 @@ def test_resume_refuses_realistic_trials_of_an_older_pipeline_and_keeps_ideal_on
     import json
 
     from simassembly.eval.results import load_results, summarize, write_json_atomic
-    from simassembly.eval.runner import RunConfig
+    from simassembly.eval.spec import RunSpec
     from simassembly.sim.sensor import PERCEPTION_VERSION
 
-    realistic, ideal = RunConfig(task="cup", policy="oracle", sensor="realistic"), RunConfig(task="cup", policy="oracle", sensor="ideal")
+    realistic, ideal = RunSpec(task="cup", policy="oracle", sensor="realistic"), RunSpec(task="cup", policy="oracle", sensor="ideal")
     path = tmp_path / "r.json"
     write_json_atomic(path, summarize(realistic, []))
     assert json.loads(path.read_text())["perception"] == f"v{PERCEPTION_VERSION}"
-    assert load_results(path, realistic, None) == []
+    assert load_results(path, realistic, _task_of(realistic)) == []
     old = json.loads(path.read_text())
     del old["perception"]  # written before the version was recorded: version 1, no extrinsic refinement
     path.write_text(json.dumps(old))
-    with pytest.raises(ConfigError, match=f"perception 'v1'.*'v{PERCEPTION_VERSION}'"):
-        load_results(path, realistic, None)
+    with pytest.raises(ConfigError, match=f"'perception': 'v1'.*'perception': 'v{PERCEPTION_VERSION}'"):
+        load_results(path, realistic, _task_of(realistic))
     write_json_atomic(path, summarize(ideal, []))
     old = json.loads(path.read_text())
     assert old.pop("perception") == "exact"
     path.write_text(json.dumps(old))
-    assert load_results(path, ideal, None) == []  # the ideal sensor's clouds are the same in every version
+    assert load_results(path, ideal, _task_of(ideal)) == []  # the ideal sensor's clouds are the same in every version
 
 
 def test_datasets_and_sweeps_record_the_pipeline():
@@ -223,3 +223,9 @@ def test_datasets_and_sweeps_record_the_pipeline():
     assert perception_tag(get_sensor("ideal")) == "exact"
     key = store_key(task, SensorSweepConfig(tasks=("cup",), scales=(0.0, 1.0), policy="oracle"), None)
     assert key["perception_version"] == PERCEPTION_VERSION
+
+
+def _task_of(spec):
+    from simassembly.tasks import get_task
+
+    return get_task(spec.task)

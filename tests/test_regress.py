@@ -10,6 +10,7 @@ from simassembly.errors import ConfigError
 from simassembly.geometry import make_pose
 from simassembly.regress import DEFAULT_BASELINE, load_baseline
 from simassembly.regress import main as regress_main
+from simassembly.sim.sensor import DEFAULT_SENSOR
 from simassembly.tasks import task_names
 
 
@@ -92,8 +93,8 @@ def test_a_row_can_name_its_sensor_and_a_bad_one_is_refused(tmp_path):
     rows = load_baseline(Path(_baseline(tmp_path, {
         "oracle": {"cup": {"seed": 0, "trials": 1, "successes": 1}},
         "oracle-realistic": {"policy": "oracle", "sensor": "realistic", "cup": {"seed": 0, "trials": 1, "successes": 1}}})))
-    assert [(r.policy, r.spec, r.sensor) for r in rows] == [("oracle", "oracle", "ideal"),
-                                                            ("oracle-realistic", "oracle", "realistic")]
+    assert [(r.policy, r.spec.policy, r.spec.sensor) for r in rows] == [("oracle", "oracle", DEFAULT_SENSOR),
+                                                                        ("oracle-realistic", "oracle", "realistic")]
     with pytest.raises(ConfigError, match="'lidar'.*realistic"):
         load_baseline(Path(_baseline(tmp_path, {"oracle": {"sensor": "lidar", "cup": {"seed": 0, "trials": 1, "successes": 1}}})))
 

@@ -22,7 +22,7 @@ from simassembly.errors import ConfigError
 from simassembly.eval.metrics import success_interval
 from simassembly.eval.report import REPORT_FILE, check_report_dir, write_report
 from simassembly.eval.results import summarize
-from simassembly.eval.runner import RunConfig
+from simassembly.eval.spec import RunSpec
 from simassembly.eval.stages import STAGES
 from simassembly.eval.trial import TrialResult
 from simassembly.sim.video import VideoSpec
@@ -47,7 +47,7 @@ def _results(task: str = "plug", policy: str = "twobytwo", planned: int = 6, det
               _trial(2, None, "assembled", task, policy), _trial(3, "policy_error", "none", task, policy, "PolicyError: boom"),
               _trial(4, "missed_grasp", "planned", task, policy, "pads closed to 1 mm"),
               _trial(5, None, "assembled", task, policy)][:planned]
-    cfg = RunConfig(task=task, policy=policy, trials=6, seed=0)
+    cfg = RunSpec(task=task, policy=policy, trials=6, seed=0)
     return json.loads(json.dumps(summarize(cfg, trials, "sha-of-task", "fp-of-model")))  # as read from a file
 
 

@@ -13,7 +13,7 @@ import pytest
 
 import simassembly.eval.runner as run_mod
 from simassembly.eval.results import summarize, task_file_digest, write_json_atomic
-from simassembly.eval.runner import RunConfig
+from simassembly.eval.spec import RunSpec
 from simassembly.eval.trial import failed_result
 from simassembly.run import main as run_main
 from simassembly.tasks import get_task
@@ -32,7 +32,7 @@ def _trials(path: Path) -> list[dict]:
         return []
 
 
-def _fake_results(path: Path, cfg: RunConfig, seeds, detail="from the file") -> str:
+def _fake_results(path: Path, cfg: RunSpec, seeds, detail="from the file") -> str:
     """A results file as a run of ``cfg`` would have left it, with placeholder trials (no physics)."""
     task = get_task(cfg.task)
     rs = [failed_result(task, cfg.policy, s, cfg.split, "dropped", detail) for s in seeds]
@@ -50,7 +50,7 @@ def _fake_results(path: Path, cfg: RunConfig, seeds, detail="from the file") -> 
 ])
 def test_bad_flags_exit_2_and_leave_results_alone(tmp_path, capsys, flags, needles):
     out = tmp_path / "r.json"
-    before = _fake_results(out, RunConfig(task="cup", policy="oracle"), [0])
+    before = _fake_results(out, RunSpec(task="cup", policy="oracle"), [0])
     assert run_main(["--task", "cup", "--json", str(out), *flags]) == 2
     err = capsys.readouterr().err
     assert all(n in err for n in needles), err
@@ -59,11 +59,11 @@ def test_bad_flags_exit_2_and_leave_results_alone(tmp_path, capsys, flags, needl
 
 def test_resume_needs_json_and_a_readable_results_file(tmp_path, capsys):
     assert run_main(["--task", "cup", "--resume"]) == 2
-    assert "--json" in capsys.readouterr().err
+    assert "--out" in capsys.readouterr().err
     missing = tmp_path / "none.json"
     assert run_main(["--task", "cup", "--resume", "--json", str(missing)]) == 2
     assert "does not exist" in capsys.readouterr().err and not missing.exists()
-    for text, needle in (('{"task": "cup", "tri', "not readable JSON"), ('[1, 2]', "not a simassembly results file")):
+    for text, needle in (('{"task": "cup", "tri', "not readable JSON"), ('[1, 2]', "not a simassembly trial store")):
         bad = tmp_path / "bad.json"
         bad.write_text(text)
         assert run_main(["--task", "cup", "--resume", "--json", str(bad)]) == 2
@@ -74,13 +74,13 @@ def test_resume_needs_json_and_a_readable_results_file(tmp_path, capsys):
 
 def test_resume_refuses_another_run(tmp_path, capsys):
     out = tmp_path / "r.json"
-    before = _fake_results(out, RunConfig(task="bread", trials=3, policy="oracle"), [0])
+    before = _fake_results(out, RunSpec(task="bread", trials=3, policy="oracle"), [0])
     for flags, needle in ((["--task", "cup"], "'bread' in the file, 'cup' now"),
                           (["--task", "bread", "--policy", "noisy-oracle"], "'oracle' in the file, 'noisy-oracle' now"),
                           (["--task", "bread", "--seed", "5"], "seed: 0 in the file, 5 now")):
         assert run_main(["--policy", "oracle", *flags, "--trials", "3", "--resume", "--json", str(out)]) == 2
         assert needle in capsys.readouterr().err
-    _fake_results(out, RunConfig(task="bread", trials=3, policy="oracle"), [0, 2])
+    _fake_results(out, RunSpec(task="bread", trials=3, policy="oracle"), [0, 2])
     assert run_main(["--task", "bread", "--policy", "oracle", "--trials", "2", "--resume", "--json", str(out)]) == 2
     assert "seed 2" in capsys.readouterr().err
     out.write_text(before)
@@ -89,7 +89,7 @@ def test_resume_refuses_another_run(tmp_path, capsys):
 @pytest.mark.slow
 def test_resume_skips_seeds_in_the_file(tmp_path):
     out = tmp_path / "r.json"
-    _fake_results(out, RunConfig(task="bread", trials=2, policy="oracle"), [0])
+    _fake_results(out, RunSpec(task="bread", trials=2, policy="oracle"), [0])
     assert run_main(["--task", "bread", "--policy", "oracle", "--trials", "2", "--resume", "--json", str(out)]) == 0
     trials = _trials(out)
     assert [t["seed"] for t in trials] == [0, 1]

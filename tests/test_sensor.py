@@ -454,7 +454,7 @@ def test_run_refuses_a_bad_sensor_before_any_trial(capsys):
     from simassembly import run
 
     assert run.main(["--task", "cup", "--policy", "oracle", "--sensor", "d999"]) == 2
-    assert f"unknown sensor 'd999'; valid choices: {', '.join(sorted(sensor_names()))}" in capsys.readouterr().err
+    assert f"unknown --sensor 'd999'; valid choices: {', '.join(sorted(sensor_names()))}" in capsys.readouterr().err
     for bad in ("-1", "nan", "inf"):
         assert run.main(["--task", "cup", "--policy", "oracle", "--sensor", "realistic", "--sensor-noise-scale", bad]) == 2
         assert "--sensor-noise-scale" in capsys.readouterr().err
@@ -464,22 +464,28 @@ def test_resume_refuses_a_file_of_another_sensor(tmp_path):
     import json
 
     from simassembly.eval.results import load_results, summarize, write_json_atomic
-    from simassembly.eval.runner import RunConfig
+    from simassembly.eval.spec import RunSpec
+    from simassembly.tasks import get_task
+
+    cup = get_task("cup")
+
+    def spec(**kw):
+        return RunSpec(task="cup", policy="oracle", **kw)
 
     path = tmp_path / "r.json"
-    write_json_atomic(path, summarize(RunConfig(task="cup", policy="oracle", sensor="realistic"), []))
-    assert load_results(path, RunConfig(task="cup", policy="oracle", sensor="realistic"), None) == []
+    write_json_atomic(path, summarize(spec(sensor="realistic"), []))  # a results file of schema 1
+    assert load_results(path, spec(sensor="realistic"), cup) == []
     with pytest.raises(ConfigError, match="sensor: 'realistic' in the file, 'ideal' now"):
-        load_results(path, RunConfig(task="cup", policy="oracle", sensor="ideal"), None)
+        load_results(path, spec(sensor="ideal"), cup)
     with pytest.raises(ConfigError, match="sensor_noise_scale: 1.0 in the file, 2.0 now"):
-        load_results(path, RunConfig(task="cup", policy="oracle", sensor="realistic", sensor_noise_scale=2.0), None)
+        load_results(path, spec(sensor="realistic", sensor_noise_scale=2.0), cup)
     # a file from before the sensor model was scanned with the ideal sensor
     old = json.loads(path.read_text())
     del old["config"]["sensor"], old["config"]["sensor_noise_scale"]
     path.write_text(json.dumps(old))
-    assert load_results(path, RunConfig(task="cup", policy="oracle", sensor="ideal"), None) == []
+    assert load_results(path, spec(sensor="ideal"), cup) == []
     with pytest.raises(ConfigError, match="sensor: 'ideal' in the file, 'realistic' now"):
-        load_results(path, RunConfig(task="cup", policy="oracle"), None)  # the default is realistic
+        load_results(path, spec(), cup)  # the default is realistic
 
 
 def test_dataset_camera_clouds_use_the_sensor(tmp_path, capsys):

@@ -100,15 +100,17 @@ def run_batches(batches: Sequence[Batch], pool: TrialPool, on_result: OnResult |
 
         bar = tqdm(total=have + todo, initial=have, desc=progress, unit="trial", file=sys.stderr)
     ran = 0
+    ok = sum(bool(rec.get("success")) for b in batches if b.store is not None for rec in b.store.records)
 
     def record(job: TrialJob, r: TrialResult) -> None:
-        nonlocal ran
+        nonlocal ran, ok
         b, i = owner.pop(job)
         cell = b.cells[i]
         b.results[i, r.seed] = r
-        ran += 1
+        ran, ok = ran + 1, ok + r.success
         if bar is not None:
             bar.update(1)
+            bar.set_postfix_str(f"{ok}/{have + ran} ok")
         if b.store is not None:
             b.store.add(b.encode(cell, r))
         try:

@@ -14,20 +14,19 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Callable, Mapping
 from dataclasses import MISSING, asdict, fields
 from pathlib import Path
-from typing import IO
 
 from ..control.insertion import InsertionOutcome
 from ..errors import ConfigError
+from ..outputs import replace_atomically, to_standard_json, write_json_atomic  # noqa: F401 (the results' writers)
 from ..policies import options_tuple
 from ..sim.sensor import perception_tag
 from ..tasks import TaskSpec
-from .spec import RunSpec
+from .spec import RunSpec, run_identity
 from .stages import STAGES, Stage
+from .store import TrialStore
 from .trial import TrialResult
 
 INFRASTRUCTURE_FAILURES = ("policy_error",)
@@ -40,41 +39,6 @@ def success_lower_bound(k: int, n: int, confidence: float = 0.95) -> float:
     from scipy.stats import beta
 
     return float(beta.ppf(1.0 - confidence, k, n - k + 1))
-
-
-def to_standard_json(value: object) -> object:
-    """``value`` with every non-finite float replaced by ``None`` (JSON has no NaN or Infinity)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, Mapping):
-        return {k: to_standard_json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [to_standard_json(v) for v in value]
-    return value
-
-
-def replace_atomically(path: Path, write: Callable[[IO], object], binary: bool = False) -> None:
-    """Write ``path`` through ``write(file)`` into a temp file beside it, fsync, then rename over it: readers
-    see old or new, never half. ``path`` must be a plain file path (the caller resolves links first)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"newline": ""})) as f:
-            os.fchmod(f.fileno(), 0o666 & ~umask)  # mkstemp's 0600 would hide results from other users
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def write_json_atomic(path: Path, payload: dict) -> None:
-    """``payload`` as standard JSON (no NaN), replaced atomically (:func:`replace_atomically`)."""
-    replace_atomically(path, lambda f: json.dump(to_standard_json(payload), f, indent=1, allow_nan=False))
 
 
 def task_file_digest(task: TaskSpec) -> str | None:
@@ -228,13 +192,18 @@ def run_file_v1(spec: RunSpec, identity: Mapping[str, object]) -> Callable[[dict
         old["versions"]["perception"] = raw.get("perception", "exact" if old["sensor"] == "ideal" else "v1")
         if identity["versions"]["perception"] == "exact":  # the ideal sensor's clouds are the same in every version
             old["versions"]["perception"] = "exact"
-        return {"identity": old, "trials": raw["trials"]}
+        return {"identity": old, "seed": cfg.get("seed"), "trials": raw["trials"]}
 
     return migrate
 
 
 def check_run_seeds(store, spec: RunSpec) -> None:
-    """Refuse a results file holding a trial of another task or policy, or outside ``spec``'s seeds."""
+    """Refuse a results file of another base seed, or holding a trial of another task or policy, or outside
+    ``spec``'s seeds."""
+    old_seed = store.stored.get("seed")
+    if old_seed is not None and old_seed != spec.seed:
+        raise ConfigError(f"--resume: {str(store.path)!r} belongs to another run (seed: {old_seed!r} in the file, "
+                          f"{spec.seed!r} now); use the file's --seed or another --out path")
     for rec in store.records:
         if rec["task"] != spec.task or rec["policy"] != spec.policy:
             raise ConfigError(f"--resume: {str(store.path)!r}: seed {rec['seed']} is a {rec['task']}/{rec['policy']} "
@@ -242,3 +211,32 @@ def check_run_seeds(store, spec: RunSpec) -> None:
         if rec["seed"] not in spec.seeds:
             raise ConfigError(f"--resume: {str(store.path)!r} holds seed {rec['seed']}, outside this run's seeds "
                               f"{spec.seed}..{spec.seed + spec.trials - 1}; use --trials >= {rec['seed'] - spec.seed + 1}")
+
+
+def open_run_store(path: Path, spec: RunSpec, task: TaskSpec, fingerprint: str | None, resume: bool = True,
+                   fresh: bool = False, lock: bool = True) -> TrialStore:
+    """A run's results file as a trial store: continued (``resume``: refused when another run wrote it, or when
+    it holds trials outside ``spec``'s seeds) or started over (``fresh``; an existing file is refused without
+    either, so nothing is lost by a repeated command). Infrastructure failures are forgotten, so they run again.
+    ``lock``: hold the file's lock until the store is closed."""
+    if resume and not path.is_file():
+        raise ConfigError(f"--resume: results file {str(path)!r} does not exist; run without --resume to start it")
+    if not resume and not fresh and path.exists():
+        raise ConfigError(f"--out {str(path)!r}: exists; --resume continues it, --fresh starts it over")
+    identity = run_identity(spec, task, fingerprint)
+    store = TrialStore.open(path, identity, decode=decode_trial, fresh=not resume, what="--out", lock=lock,
+                            migrate_v1=run_file_v1(spec, identity))
+    try:
+        check_run_seeds(store, spec)
+    except ConfigError:
+        store.close()
+        raise
+    store.discard(lambda r: r["failure"] not in INFRASTRUCTURE_FAILURES)
+    return store
+
+
+def load_results(path: Path, spec: RunSpec, task: TaskSpec, fingerprint: str | None = None) -> list[TrialResult]:
+    """The finished trials of the results file ``path`` that a run of ``spec`` may continue (read only);
+    ConfigError names what does not fit."""
+    store = open_run_store(Path(path), spec, task, fingerprint, resume=True, lock=False)
+    return [trial_from_json(r, str(path)) for r in store.records]

@@ -27,13 +27,13 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 
 from ..errors import ConfigError
-from ..outputs import ResultsLock
-from .results import replace_atomically, to_standard_json
+from ..outputs import ResultsLock, replace_atomically, to_standard_json
 from .spec import identity_diff, identity_sha256
 
 SCHEMA = "simassembly.trials"
 SCHEMA_VERSION = 2
 
+_HEADER = ("schema", "schema_version", "identity", "identity_sha256", "axes")
 Record = dict  # one trial as JSON values: at least "seed", and a value for every axis
 Decode = Callable[[object, str], Record]  # (raw record, where) -> the record, validated; ConfigError names a bad one
 
@@ -55,7 +55,8 @@ class TrialStore:
         self.path = Path(path)
         self.identity = dict(identity)
         self.axes = tuple(axes)
-        self.extra = dict(extra or {})
+        self.extra = dict(extra or {})  # what this writer adds to the header
+        self.stored: dict[str, object] = {}  # what the file's header held beside the schema's keys, as read
         self._records: dict[tuple, Record] = {}
         for r in records:
             self.add(r)
@@ -93,6 +94,7 @@ class TrialStore:
             raise ConfigError(f"{shown}: not a simassembly trial store (expected an object with 'trials'); "
                               "move it away or pass --fresh to start over")
         raw = migrate(raw, shown, migrate_v1)
+        self.stored = {k: v for k, v in raw.items() if k not in _HEADER and k != "trials"}
         diff = identity_diff(raw["identity"], self.identity)
         if diff:
             if on_mismatch == "discard":

@@ -28,7 +28,7 @@ from ..geometry import relative_pose_error
 from ..policies.base import GroundTruth, Policy, PosePrediction
 from ..seeding import scan_rng, shape_seed_for_trial, trial_rng
 from ..sim.scene import Scene, build_scene
-from ..sim.sensor import IDEAL, SensorModel
+from ..sim.sensor import DEFAULT_SENSOR, SensorModel, get_sensor
 from ..tasks import TaskSpec
 from ..tasks.refinement import RefinedEstimate, RefinementConfig, RefinementInput, refine_estimate
 from .checks import CheckConfig, check_trial
@@ -131,9 +131,9 @@ def _call_policy(what: str, fn: Callable[[], object]) -> object:
         raise PolicyError(f"{what} raised {type(exc).__name__}: {exc}") from exc
 
 
-def predict(setup: TrialSetup, policy: Policy, sensor: SensorModel = IDEAL) -> Estimate:
+def predict(setup: TrialSetup, policy: Policy, sensor: SensorModel | None = None) -> Estimate:
     """Scan + predict: only the oracles are handed the truth; every other policy gets the camera clouds alone,
-    as ``sensor`` reports them (``sim/sensor.py``; the default is the exact render).
+    as ``sensor`` reports them (``sim/sensor.py``; None: the shared default, ``DEFAULT_SENSOR``).
 
     Records ``timings["scan"]`` and ``timings["predict"]`` (the policy's latency, [s]; for a served policy
     also ``timings["policy_server"]``, its compute time on the server). Raises :class:`PolicyError` when the
@@ -147,6 +147,7 @@ def predict(setup: TrialSetup, policy: Policy, sensor: SensorModel = IDEAL) -> E
     else:
         from ..sim.perception import CameraConfig, scan_clouds
 
+        sensor = get_sensor(DEFAULT_SENSOR) if sensor is None else sensor
         cloud_a, cloud_b = scan_clouds(setup.scene, CameraConfig(sensor=sensor), rng=scan_rng(setup.seed))
     t2 = time.perf_counter()
     setup.timings["scan"] = t2 - t1
@@ -227,11 +228,11 @@ def run_trial(task: TaskSpec, policy: Policy, seed: int, split: str = "test",
               planner_config: PlannerConfig | None = None, executor_config: ExecutorConfig | None = None,
               check_config: CheckConfig | None = None,
               on_tick: Callable[[Scene], None] | None = None, policy_name: str | None = None,
-              sensor: SensorModel = IDEAL, refinement_config: RefinementConfig | None = None) -> TrialResult:
+              sensor: SensorModel | None = None, refinement_config: RefinementConfig | None = None) -> TrialResult:
     """One whole trial: build, scan, predict, refine, plan, execute, settle, check. A policy that fails ends the
     trial as ``policy_error`` (an infrastructure failure: runs exclude it from success rates).
     ``policy_name`` labels the result (default ``policy.name``; a run passes its policy spec); ``sensor`` is
-    the depth cameras' model (``sim/sensor.py``)."""
+    the depth cameras' model (``sim/sensor.py``; None: the shared default, ``DEFAULT_SENSOR``, as every command)."""
     name = policy_name or policy.name
     setup = setup_trial(task, seed, split)
     try:
