@@ -36,7 +36,7 @@ class _OldSpelling(argparse.Action):
         self.wrapped(parser, namespace, values, option_string)
 
 
-def add_old_spelling(parser: argparse.ArgumentParser, old: str, new: str, dest: str,
+def add_old_spelling(parser: argparse._ActionsContainer, old: str, new: str, dest: str,
                      action: type[argparse.Action] | str = "store", **kw) -> None:
     """``old`` as a hidden alias of ``new`` (which stores into ``dest``); using it warns."""
     wrapped = parser._registry_get("action", action, action) if isinstance(action, str) else action
@@ -58,10 +58,15 @@ class _TaskList(argparse.Action):
 
 def add_task_argument(parser: argparse.ArgumentParser, help: str, required: bool = False,
                       default: Sequence[str] | None = None) -> None:
-    """``--task`` (repeatable, comma-separated) into ``dest="tasks"``; ``--tasks`` is its old spelling."""
-    parser.add_argument("--task", dest="tasks", action=_TaskList, required=required, metavar="TASK[,TASK...]",
-                        help=f"{help} (repeatable; comma-separated)" + (f" [{','.join(default)}]" if default else ""))
-    add_old_spelling(parser, "--tasks", "--task", "tasks", _TaskList)
+    """``--task`` (repeatable, comma-separated) into ``dest="tasks"``; ``--tasks`` is its old spelling.
+
+    ``required``: one of the two spellings must be given (argparse checks a required flag by its own action, so
+    the alias alone would not satisfy ``required=True`` on ``--task``; the two are one required group instead,
+    and cannot be mixed in one command)."""
+    where = parser.add_mutually_exclusive_group(required=True) if required else parser
+    where.add_argument("--task", dest="tasks", action=_TaskList, metavar="TASK[,TASK...]",
+                       help=f"{help} (repeatable; comma-separated)" + (f" [{','.join(default)}]" if default else ""))
+    add_old_spelling(where, "--tasks", "--task", "tasks", _TaskList)
     if default is not None:
         parser.set_defaults(tasks=None)
         parser.set_defaults(_task_default=tuple(default))
