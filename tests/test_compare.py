@@ -95,19 +95,19 @@ def test_missing_checkpoint_says_how_to_train_it(tmp_path, monkeypatch, capsys):
 
 def test_pose_table_for_a_learned_policy(tmp_path, monkeypatch):
     """A tiny two-step checkpoint in a temporary policies/ folder: pose rows per object and the mean."""
-    from simassembly.eval.datasets import build_dataset, dataset_path
+    from simassembly.eval.datasets import build_dataset, dataset_path, load_training_data
+    from simassembly.learning.training import TrainConfig, train
     from simassembly.learning.twostep import TwoStepConfig
     from simassembly.policies import learned as twobytwo
     from simassembly.tasks import get_task
-    from simassembly.train import TrainConfig, train
 
     data = tmp_path / "data"
     data.mkdir()
     np.savez(dataset_path(data, "cup", "train"), **build_dataset(get_task("cup"), "train", 3, n_points=128, progress=False))
     np.savez(dataset_path(data, "cup", "test"), **build_dataset(get_task("cup"), "test", 2, n_points=128, progress=False))
     root = tmp_path / "policies"
-    train(TrainConfig(tasks=("cup",), name="cup", steps=2, batch=2, threads=1, model=TwoStepConfig.tiny()), data,
-          root / "twobytwo")
+    train(TrainConfig(tasks=("cup",), name="cup", steps=2, batch=2, threads=1, model=TwoStepConfig.tiny()),
+          load_training_data(("cup",), data), root / "twobytwo")
     monkeypatch.setattr(twobytwo, "POLICY_ROOT", root)
     assert [e.label for e in compare.available_policies(["cup"])] == ["oracle", "twobytwo"]
     out = tmp_path / "cmp"

@@ -10,13 +10,20 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from simassembly.errors import ConfigError  # noqa: E402
-from simassembly.eval.datasets import build_dataset, dataset_path  # noqa: E402
+from simassembly.eval.datasets import build_dataset, dataset_path, load_training_data  # noqa: E402
 from simassembly.learning.checkpoints import load_network  # noqa: E402
 from simassembly.learning.se3assembly import SE3AssemblyConfig  # noqa: E402
+from simassembly.learning.training import TrainConfig  # noqa: E402
+from simassembly.learning.training import train as train_on  # noqa: E402
 from simassembly.learning.twostep import TwoStepConfig  # noqa: E402
 from simassembly.policies.learned import LearnedPosePolicy  # noqa: E402
 from simassembly.tasks import get_task  # noqa: E402
-from simassembly.train import TrainConfig, main, train  # noqa: E402
+from simassembly.train import main  # noqa: E402
+
+
+def train(cfg, data_dir, out_dir):
+    """Train ``cfg`` on the datasets in ``data_dir`` (one folder or several) into ``out_dir``."""
+    return train_on(cfg, load_training_data(cfg.tasks, data_dir), out_dir)
 
 
 @pytest.fixture(scope="module")
@@ -86,26 +93,68 @@ def test_a_dataset_from_since_changed_shapes_is_refused(data_dir, tmp_path, monk
         train(cfg, data_dir, tmp_path)
 
 
-def test_comparison_set_flags_change_one_thing_each(capsys):
-    """Every comparison policy trains with its own switch, the shared step budget and the task's Branch A head."""
-    from simassembly.policies.learned import LEARNED, checkpoint_dir
-    from simassembly.train import model_config
-    from simassembly.train_baselines import job_argv
+def test_comparison_set_configs_change_one_thing_each(capsys):
+    """Every comparison policy trains with its own network, the shared step budget and the task's Branch A head."""
+    from simassembly.learning.training import model_config
+    from simassembly.policies.learned import LEARNED
+    from simassembly.train_baselines import job_config
     from simassembly.train_baselines import main as tb_main
 
     seen = set()
     for pol in LEARNED:
         if pol == "twobytwo":
             continue
-        argv = job_argv(pol, "bread", 600, 30)
-        assert argv[argv.index("--steps") + 1] == "600" and argv[argv.index("--out") + 1] == str(checkpoint_dir(pol))
-        out = argv.index("--out")
-        seen.add(tuple(argv[:out] + argv[out + 2:]))  # all but the folder
+        cfg = job_config(pol, "bread", 600, 30)
+        assert (cfg.tasks, cfg.name, cfg.steps, cfg.minutes, cfg.threads) == (("bread",), "bread", 600, 30, 1)
+        seen.add(cfg.model)
         if pol != "se3assembly":
-            assert argv[argv.index("--a-translation") + 1] == "canonical"  # bread's shipped head
+            assert cfg.model.a_translation == "canonical"  # bread's shipped head
     assert len(seen) == len(LEARNED) - 1  # no two policies train the same network
     assert model_config("twostep", encoder="pointnet").encoder == "pointnet"
     assert tb_main(["--policies", "nope"]) == 2 and "nope" in capsys.readouterr().err
+
+
+def test_comparison_set_takes_the_shared_task_and_fresh_flags(capsys, monkeypatch):
+    """--task is repeatable and comma-separated; --tasks and --force are old spellings that warn; a bad task exits 2."""
+    import simassembly.train_baselines as tb
+
+    class Stop(Exception):
+        pass
+
+    seen = []
+
+    def first_job(pol, t, steps, minutes):
+        seen.append((pol, t))
+        raise Stop
+
+    monkeypatch.setattr(tb, "job_config", first_job)
+    with pytest.raises(Stop):
+        tb.main(["--task", "bread,cup", "--task", "plug", "--policies", "se3assembly", "--fresh"])
+    assert seen == [("se3assembly", "bread")]
+    seen.clear()
+    with pytest.raises(Stop):
+        tb.main(["--tasks", "plug", "--policies", "se3assembly", "--force"])
+    err = capsys.readouterr().err
+    assert seen == [("se3assembly", "plug")]
+    assert "--tasks is an old spelling of --task" in err and "--force is an old spelling of --fresh" in err
+    assert tb.main(["--task", "nosuchtask"]) == 2
+    err = capsys.readouterr().err
+    assert "nosuchtask" in err and "bread" in err  # the bad value and the valid choices
+
+
+def test_train_task_flag_repeats_and_splits(tmp_path, capsys):
+    from simassembly.train import _parser, config_of
+
+    a = _parser().parse_args(["--task", "bread,cup", "--task", "plug"])
+    assert config_of(a).tasks == ("bread", "cup", "plug") and config_of(a).name == "bread_cup_plug"
+    a = _parser().parse_args(["--tasks", "bread"])
+    assert config_of(a).tasks == ("bread",) and "--tasks is an old spelling of --task" in capsys.readouterr().err
+    assert main(["--task", "bread,nosuchtask", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "'nosuchtask'" in err and "bread" in err and not (tmp_path / "o").exists()
+    with pytest.raises(SystemExit) as exc:
+        main(["--task", ","])
+    assert exc.value.code == 2 and "--task ','" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------ hostile input: refused before any step
@@ -113,19 +162,19 @@ def test_comparison_set_flags_change_one_thing_each(capsys):
     (["--lr", "nan"], "--lr nan"), (["--lr", "inf"], "--lr inf"), (["--lr=-1e-3"], "--lr -0.001"),
     (["--lr", "0"], "--lr 0"), (["--minutes", "nan"], "--minutes nan"), (["--minutes", "-1"], "--minutes -1"),
     (["--batch", "0"], "--batch 0"), (["--steps", "-5"], "--steps -5"), (["--threads", "0"], "--threads 0"),
-    (["--max-steps", "0"], "--max-steps 0"), (["--name", "../x"], "--name '../x'"), (["--task", ","], "--task"),
+    (["--max-steps", "0"], "--max-steps 0"), (["--name", "../x"], "--name '../x'"),
 ])
 def test_bad_numeric_flags_exit_2_before_training(flags, bad, tmp_path, capsys, monkeypatch):
-    import simassembly.train as tr
+    import simassembly.eval.datasets as ds
 
-    monkeypatch.setattr(tr, "load_dataset", lambda *a: pytest.fail("read data despite a bad flag"))
+    monkeypatch.setattr(ds, "load_dataset", lambda *a: pytest.fail("read data despite a bad flag"))
     assert main(["--task", "bread", "--data", str(tmp_path), "--out", str(tmp_path / "o"), *flags]) == 2
     err = capsys.readouterr().err
     assert bad in err and not (tmp_path / "o").exists()
 
 
 def test_too_few_points_in_the_dataset_exits_2_before_training(data_dir, tmp_path, capsys, monkeypatch):
-    import simassembly.train as tr
+    import simassembly.learning.training as tr
 
     monkeypatch.setattr(tr, "build_network", lambda *a: pytest.fail("built a network for unusable data"))
     # the shipped network samples 256 points; the fixture's clouds have 128
@@ -141,9 +190,9 @@ def test_a_batch_larger_than_the_data_is_refused(data_dir, tmp_path):
 
 
 def test_an_unwritable_out_exits_2_before_reading_data(tmp_path, capsys, monkeypatch):
-    import simassembly.train as tr
+    import simassembly.eval.datasets as ds
 
-    monkeypatch.setattr(tr, "load_dataset", lambda *a: pytest.fail("read data for an unwritable --out"))
+    monkeypatch.setattr(ds, "load_dataset", lambda *a: pytest.fail("read data for an unwritable --out"))
     # procfs refuses new files even to root (a chmod'ed folder would not stop root)
     for out in ("/proc/self/policies", str(tmp_path / "f")):
         (tmp_path / "f").write_text("a file, not a folder")
@@ -231,7 +280,7 @@ def test_several_data_folders_mix_and_hold_out_the_same_shapes_in_each(data_dir,
              **build_dataset(task, "train", 5, n_points=128, progress=False, seed=1, sensor="realistic"))
     cfg = TrainConfig(tasks=("bread",), name="mix", steps=1, batch=2, threads=1, model=TwoStepConfig.tiny())
     seen: dict = {}
-    import simassembly.train as tr
+    import simassembly.learning.training as tr
 
     real_subset = tr.PairSamples.subset
 

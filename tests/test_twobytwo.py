@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 from simassembly.errors import CheckpointError
-from simassembly.eval.datasets import build_dataset, dataset_path
+from simassembly.eval.datasets import build_dataset, dataset_path, load_training_data
 from simassembly.eval.trial import run_trial
+from simassembly.learning.training import TrainConfig, train
 from simassembly.learning.twostep import TwoStepConfig
 from simassembly.policies import make_policy
 from simassembly.policies.base import Policy
 from simassembly.policies.learned import CHECKPOINT_DIR, TwoByTwoPolicy
 from simassembly.tasks import get_task, task_names
-from simassembly.train import TrainConfig, train
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +26,7 @@ def tiny_checkpoint(tmp_path_factory):
     out = tmp_path_factory.mktemp("pol")
     cfg = TrainConfig(tasks=("cup",), name="tiny", minutes=5.0, max_steps=3, batch=2, save_every=2, threads=1,
                       model=TwoStepConfig.tiny())
-    info = train(cfg, data_dir, out)
+    info = train(cfg, load_training_data(cfg.tasks, data_dir), out)
     assert info["steps"] == 3 and (out / "tiny.ckpt.pt").exists() and (out / "tiny.md").exists()
     return out / "tiny.pt"
 

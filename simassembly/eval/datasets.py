@@ -25,6 +25,8 @@ non-equivariant ablations).
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +35,7 @@ from ..errors import ConfigError, SimAssemblyError, UnknownNameError
 from ..families.base import ObjectPair
 from ..geometry import Symmetry, invert_pose, make_pose, random_rotation
 from ..sim.sensor import IDEAL, SensorModel, get_sensor, noisy_sensor_names, perception_tag
-from ..tasks import TaskSpec
+from ..tasks import TaskSpec, get_task
 
 MAX_DISCRETE = 8
 DEFAULT_DIR = Path("data")
@@ -189,3 +191,42 @@ def load_dataset(path: Path) -> dict[str, np.ndarray]:
             return {k: f[k] for k in f.files}
     except (OSError, ValueError) as exc:
         raise SimAssemblyError(f"cannot read dataset {path}: {exc}; build it with python -m simassembly.dataset") from exc
+
+
+@dataclass(frozen=True)
+class TrainingSets:
+    """The train-split datasets a training run reads (``learning.training.TrainingData``)."""
+
+    sets: tuple[tuple[str, Path, dict[str, np.ndarray]], ...]  # (task, file, arrays): tasks outer, folders inner
+    folders: tuple[Path, ...]  # in the order given
+
+    @property
+    def flag_folders(self) -> tuple[Path, ...]:
+        """The folders a training command names with ``--data``: none when they are :data:`DEFAULT_DIR` alone."""
+        return () if list(self.folders) == [DEFAULT_DIR] else self.folders
+
+
+def load_training_data(tasks: Sequence[str], data_dir: Path | Sequence[Path]) -> TrainingSets:
+    """Every task's ``<task>_train.npz`` in each folder of ``data_dir`` (one folder, or several: e.g. the exact
+    render's clouds and a noisy sensor's, mixed), each checked against the task's current shapes. Every file is
+    found before any is read, so a missing one fails fast."""
+    folders = [Path(data_dir)] if isinstance(data_dir, str | Path) else [Path(d) for d in data_dir]
+    if not folders:
+        raise ConfigError("--data: no dataset folder given")
+    if len(set(folders)) < len(folders):
+        raise ConfigError(f"--data {' '.join(map(str, folders))}: a folder is named twice; its samples would count double")
+    for t in tasks:
+        get_task(t)
+        for folder in folders:
+            p = dataset_path(folder, t, "train")
+            if not p.exists():
+                raise SimAssemblyError(f"no dataset {p}; build it with: python -m simassembly.dataset --task {t} --out {folder}")
+    sets = []
+    for t in tasks:
+        for folder in folders:
+            p = dataset_path(folder, t, "train")
+            d = load_dataset(p)
+            if not check_digest(d, get_task(t), p):
+                print(f"warning: {p} predates shape digests; it cannot be checked against the current shapes", file=sys.stderr)
+            sets.append((t, p, d))
+    return TrainingSets(tuple(sets), tuple(folders))
