@@ -137,52 +137,52 @@ class Plug(Family):
                            centred=True)
 
 
-def _generate(p: dict[str, float], shape_seed: int) -> ObjectPair:
-    """One socket + plug pair from its sampled parameters."""
-    S, L = p["socket_size"], p["pin_length"]
-    px, pz = 0.5 * p["pin_width"], 0.5 * p["pin_thickness"]
-    o = 0.5 * p["pin_spacing"]
-    hx, hz = px + p["hole_clearance"], pz + p["hole_clearance"]
-    hd = L + p["hole_extra_depth"]
-    ts = max(p["socket_thickness"], hd + BACK_MIN)
-    s = 0.5 * S
-    h = s * p["socket_aspect"]  # half-height of the plate (z)
+@dataclass(frozen=True)
+class _SocketDims:
+    """The socket's sizes [m], from the sampled parameters: the plate spans x in [-s, s], y in [0, ts], z in [-h, h];
+    its face is y = ts; the holes (half-sizes hx, hz, depth hd) are centred at x = -o and x = o, z = 0."""
 
-    # --- socket: plate minus two blind holes; exact boxes
-    plate = box([-s, 0.0, -h], [s, ts, h])
-    holes = [box([xc - hx, ts - hd, -hz], [xc + hx, ts + 0.01, hz]) for xc in (-o, o)]
-    holes += [box([xc - hx - LIP, ts - FACE_LAYER, -hz - LIP], [xc + hx + LIP, ts + 0.01, hz + LIP]) for xc in (-o, o)]
-    y0 = ts - hd
-    # contact leaves: inside each hole, past the entry, the walls above and below close in to
-    # LEAF_CLEARANCE per side of the pin's flat faces (a receptacle's springs: they hold a seated
-    # plug level), with a lead-in ramp; the entry keeps the full hole clearance
-    yd = ts - FACE_LAYER - ENTRY_DEPTH
-    hz_t = min(pz + LEAF_CLEARANCE, hz)
+    s: float
+    h: float
+    ts: float
+    o: float
+    hx: float
+    hz: float
+    hd: float
+    pz: float  # a pin's half-thickness
+
+    @property
+    def y0(self) -> float:
+        """The holes' floor."""
+        return self.ts - self.hd
+
+
+def _leaves(d: _SocketDims) -> list[trimesh.Trimesh]:
+    """Contact leaves: inside each hole, past the entry, the walls above and below close in to LEAF_CLEARANCE per
+    side of the pin's flat faces (a receptacle's springs: they hold a seated plug level), with a lead-in ramp; the
+    entry keeps the full hole clearance."""
+    yd = d.ts - FACE_LAYER - ENTRY_DEPTH
+    hz_t = min(d.pz + LEAF_CLEARANCE, d.hz)
     leaves = []
-    for xc in (-o, o):
+    for xc in (-d.o, d.o):
         for sg in (-1, 1):
-            pts = [[xc + dx, y, sg * zz] for dx in (-hx, hx) for y, zz in
-                   ((y0, hz), (y0, hz_t), (yd - LEAF_RAMP, hz_t), (yd - LEAF_RAMP, hz), (yd, hz))]
+            pts = [[xc + dx, y, sg * zz] for dx in (-d.hx, d.hx) for y, zz in
+                   ((d.y0, d.hz), (d.y0, hz_t), (yd - LEAF_RAMP, hz_t), (yd - LEAF_RAMP, d.hz), (yd, d.hz))]
             leaves.append(hull(np.array(pts)))
-    socket_mesh = union([difference(plate, holes), *leaves])
-    cols = [-s, -o - hx, -o + hx, o - hx, o + hx, s]
-    pieces = [box([-s, 0.0, -h], [s, y0, h])]
-    friction, priority = [GRIP_FRICTION], [0]
-    yf = ts - FACE_LAYER
-    for i, (xa, xb) in enumerate(zip(cols[:-1], cols[1:], strict=False)):
-        spans = [(-h, h)] if i % 2 == 0 else [(-h, -hz), (hz, h)]  # column between holes / above and below a hole
-        pieces += [box([xa, y0, za], [xb, yf, zb]) for za, zb in spans]  # hole walls, at the plug's friction
-        friction += [GRIP_FRICTION] * len(spans)
-        priority += [0] * len(spans)
-    pieces += leaves
-    friction += [GRIP_FRICTION] * len(leaves)
-    priority += [0] * len(leaves)
-    # the face layer: smooth (its friction wins its contacts) where the pin tips slide during a search, the
-    # plate's ordinary face further out, where the plug's body rests and holds it level once seated
+    return leaves
+
+
+def _face_layer(d: _SocketDims, cols: list[float]) -> tuple[list[trimesh.Trimesh], list[float], list[int]]:
+    """(boxes, friction, priority) of the socket's face layer: smooth (its friction wins its contacts) where the pin
+    tips slide during a search, the plate's ordinary face further out, where the plug's body rests and holds it level
+    once seated; no box over a hole or its counterbore."""
+    s, h, o, hx, hz = d.s, d.h, d.o, d.hx, d.hz
+    yf = d.ts - FACE_LAYER
     xin, zin = min(o + hx + SMOOTH_MARGIN, s), min(hz + SMOOTH_MARGIN, h)
     lip_x = [xc + sg * (hx + LIP) for xc in (-o, o) for sg in (-1, 1)]
     xs = sorted({-s, -xin, *cols[1:-1], *(x for x in lip_x if abs(x) < s), xin, s})
     zs = sorted({-h, -zin, -hz - LIP, -hz, hz, hz + LIP, zin, h})
+    boxes, friction, priority = [], [], []
     for xa, xb in zip(xs[:-1], xs[1:], strict=False):
         for za, zb in zip(zs[:-1], zs[1:], strict=False):
             xm, zm = 0.5 * (xa + xb), 0.5 * (za + zb)
@@ -191,9 +191,48 @@ def _generate(p: dict[str, float], shape_seed: int) -> ObjectPair:
             if abs(zm) < hz + LIP and any(abs(xm - xc) < hx + LIP for xc in (-o, o)):
                 continue  # the counterbore: an inserted pin bears on the gripping hole walls below it
             smooth = abs(xm) < xin and abs(zm) < zin
-            pieces.append(box([xa, yf, za], [xb, ts, zb]))
+            boxes.append(box([xa, yf, za], [xb, d.ts, zb]))
             friction.append(FACE_FRICTION if smooth else GRIP_FRICTION)
             priority.append(1 if smooth else 0)
+    return boxes, friction, priority
+
+
+def _socket(d: _SocketDims) -> tuple[trimesh.Trimesh, list[trimesh.Trimesh], list[float], list[int]]:
+    """(mesh, collision pieces, each piece's friction, each piece's priority) of the socket: the plate minus two
+    blind holes with their counterbores, exact boxes, and the contact leaves inside the holes."""
+    s, h, ts, o, hx, hz = d.s, d.h, d.ts, d.o, d.hx, d.hz
+    plate = box([-s, 0.0, -h], [s, ts, h])
+    holes = [box([xc - hx, ts - d.hd, -hz], [xc + hx, ts + 0.01, hz]) for xc in (-o, o)]
+    holes += [box([xc - hx - LIP, ts - FACE_LAYER, -hz - LIP], [xc + hx + LIP, ts + 0.01, hz + LIP]) for xc in (-o, o)]
+    leaves = _leaves(d)
+    mesh = union([difference(plate, holes), *leaves])
+    cols = [-s, -o - hx, -o + hx, o - hx, o + hx, s]
+    pieces = [box([-s, 0.0, -h], [s, d.y0, h])]
+    friction, priority = [GRIP_FRICTION], [0]
+    yf = ts - FACE_LAYER
+    for i, (xa, xb) in enumerate(zip(cols[:-1], cols[1:], strict=False)):
+        spans = [(-h, h)] if i % 2 == 0 else [(-h, -hz), (hz, h)]  # column between holes / above and below a hole
+        pieces += [box([xa, d.y0, za], [xb, yf, zb]) for za, zb in spans]  # hole walls, at the plug's friction
+        friction += [GRIP_FRICTION] * len(spans)
+        priority += [0] * len(spans)
+    pieces += leaves
+    friction += [GRIP_FRICTION] * len(leaves)
+    priority += [0] * len(leaves)
+    face, face_friction, face_priority = _face_layer(d, cols)
+    return mesh, pieces + face, friction + face_friction, priority + face_priority
+
+
+def _generate(p: dict[str, float], shape_seed: int) -> ObjectPair:
+    """One socket + plug pair from its sampled parameters."""
+    S, L = p["socket_size"], p["pin_length"]
+    px, pz = 0.5 * p["pin_width"], 0.5 * p["pin_thickness"]
+    o = 0.5 * p["pin_spacing"]
+    hx, hz = px + p["hole_clearance"], pz + p["hole_clearance"]
+    hd = L + p["hole_extra_depth"]
+    ts = max(p["socket_thickness"], hd + BACK_MIN)
+    # s: half-width of the plate (x); h: its half-height (z)
+    dims = _SocketDims(s=0.5 * S, h=0.5 * S * p["socket_aspect"], ts=ts, o=o, hx=hx, hz=hz, hd=hd, pz=pz)
+    socket_mesh, pieces, friction, priority = _socket(dims)
 
     # --- plug
     bw, bh, bl = p["body_width"], p["body_height"], p["body_length"]

@@ -182,6 +182,162 @@ def torque_arms(T_a_tcp: np.ndarray, com: np.ndarray, loads: Sequence[np.ndarray
     return arms
 
 
+@dataclass(frozen=True)
+class _Cells:
+    """The gripper's parts in grid cells of side ``h`` [m], in the TCP's (x, z) plane: half-widths across the closing
+    line and (z0, z1) spans along the approach."""
+
+    h: float  # [m]
+    contact_x: int  # the pads' contact half-width
+    tip_x: int  # the fingertips' half-width
+    palm_x: int
+    palm_z: tuple[int, int]
+    base_x: int
+    base_z: tuple[int, int]
+    # per range of openings: (w0 [m], w1 [m], contact band (z0, z1), fingertip sweep (z0, z1), envelope corners at
+    # zero width [m]); the fingers swing on an arc, so both move with the opening
+    bands: tuple[tuple[float, float, tuple[int, int], tuple[int, int], np.ndarray], ...]
+
+    @staticmethod
+    def of(h: float) -> _Cells:
+        """The gripper on a grid of cell side ``h`` [m]."""
+        bands = []
+        for w0, w1 in gripper.opening_bands():
+            z0, z1 = gripper.contact_band(w0, w1)
+            reach = gripper.finger_reach(w0)
+            bands.append((w0, w1, (int(math.ceil(z0 / h)), int(math.floor(z1 / h))),
+                          (int(math.floor(gripper.TIP_Z0 / h)), int(math.ceil(reach / h))), gripper.envelope_corners(0.0, reach)))
+        return _Cells(h, int(round(gripper.CONTACT_HALF_X / h)), int(math.ceil(gripper.TIP_HALF_X / h)),
+                      int(math.ceil(gripper.PALM_HALF_X / h)),
+                      (int(math.floor(gripper.PALM_Z[0] / h)), int(math.floor(gripper.PALM_Z[1] / h))),
+                      int(math.ceil(gripper.BASE_HALF / h)),
+                      (int(math.floor(gripper.WRIST_Z[0] / h)), int(math.floor(gripper.BASE_Z[1] / h))), tuple(bands))
+
+    @property
+    def ahead(self) -> int:
+        """[cells] the contact bands' furthest reach ahead of the TCP."""
+        return max(b[2][1] for b in self.bands)
+
+
+def _search_directions(mesh: trimesh.Trimesh, extra_closing: Sequence[np.ndarray] | None,
+                       approach_within: tuple[np.ndarray, float] | None) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """(closing lines, approaches) to try besides the hemisphere's, unit vectors in A's frame: A's special directions
+    (both ways for an approach), the given closing lines and, with ``approach_within``, its direction and the
+    closing lines square to both it and one of A's directions."""
+    special = special_directions(mesh)
+    approaches = [*special, *(-d for d in special)]
+    closing = [*special, *(extra_closing or [])]
+    if approach_within is not None:
+        d = np.asarray(approach_within[0], float)
+        approaches.append(d)
+        closing += [c / np.linalg.norm(c) for c in (np.cross(v, d) for v in special) if np.linalg.norm(c) > 0.2]
+    return closing, approaches
+
+
+def _windows_in_frame(q: np.ndarray, cells: _Cells):
+    """The TCP windows of one orientation where the pads close on A: ``q`` is A's samples in the TCP's axes (N, 3)
+    [m]. Returns (grid origin lo (3,) [m], cell i, cell k, width [m], y centre [m], contact cover, band), each of the
+    last six one entry per window, or None when there is none."""
+    h = cells.h
+    lo = q.min(axis=0)
+    lo[2] -= cells.ahead * h  # TCP positions short of A along the approach too: the pads reach past the TCP onto it
+    ix = ((q[:, 0] - lo[0]) / h).astype(int)
+    iz = ((q[:, 2] - lo[2]) / h).astype(int)
+    nx, nz = ix.max() + 1, iz.max() + 1
+    ymax, ymin = _cell_extremes(ix * nz + iz, q[:, 1], nx, nz)
+    occupied = np.isfinite(ymax).astype(float)
+    palm = np.maximum(_box_window(occupied, (-cells.palm_x, cells.palm_x), cells.palm_z, np.max, 0.0),
+                      _box_window(occupied, (-cells.base_x, cells.base_x), cells.base_z, np.max, 0.0)) == 0
+    if not palm.any():
+        return None
+    # across the closing line first (shared by every band), then along the approach per band
+    cx, tx = cells.contact_x, cells.tip_x
+    x_hi, x_lo = _window(ymax, 0, -cx, cx, np.max, -np.inf), _window(ymin, 0, -cx, cx, np.min, np.inf)
+    x_cover = _window(occupied, 0, -cx, cx, np.mean, 0.0)
+    t_hi, t_lo = _window(ymax, 0, -tx, tx, np.max, -np.inf), _window(ymin, 0, -tx, tx, np.min, np.inf)
+    found = []  # per band: (cell i, cell k, width, y centre, cover, band)
+    for b, (w0, w1, (cz0, cz1), fz, _) in enumerate(cells.bands):
+        c_hi = _window(x_hi, 1, cz0, cz1, np.max, -np.inf)
+        c_lo = _window(x_lo, 1, cz0, cz1, np.min, np.inf)
+        with np.errstate(invalid="ignore"):
+            width = c_hi - c_lo
+            ok = palm & np.isfinite(width) & (width >= max(w0, gripper.MIN_GRASP_WIDTH)) & (width <= w1)
+        if not ok.any():
+            continue
+        # the part is no wider anywhere the fingertips sweep than at the contact (so the pads close on it)
+        ok &= (_window(t_hi, 1, fz[0], fz[1], np.max, -np.inf) <= c_hi + WIDTH_TOLERANCE)
+        ok &= (_window(t_lo, 1, fz[0], fz[1], np.min, np.inf) >= c_lo - WIDTH_TOLERANCE)
+        if not ok.any():
+            continue
+        ii, kk = np.nonzero(ok)
+        cover = _window(x_cover, 1, cz0, cz1, np.mean, 0.0)[ii, kk]
+        found.append((ii, kk, width[ii, kk], 0.5 * (c_hi[ii, kk] + c_lo[ii, kk]), cover, np.full(len(ii), b)))
+    if not found:
+        return None
+    return (lo, *(np.concatenate(a) for a in zip(*found, strict=True)))
+
+
+def _clear_of_planes(R: np.ndarray, origin: np.ndarray, widths: np.ndarray, band: np.ndarray, cells: _Cells,
+                     planes: Sequence[Plane]) -> np.ndarray:
+    """(N,) bool: the whole gripper of each window (TCP ``origin`` (N, 3) [m] in A's frame, opening ``widths`` [m])
+    stays in every half-space of ``planes`` by :data:`CLEARANCE_MARGIN`."""
+    keep = np.ones(len(origin), bool)
+    for plane in planes:  # the gripper's lowest corner over each plane, per window (corners move with the width)
+        base = np.stack([(c @ R.T) @ plane.normal for *_, c in cells.bands])[band]  # (N, 56) at zero width, the band's reach
+        shift = _CORNER_SIDE * float(R[:, 1] @ plane.normal)  # d/d(w/2) of each corner's height
+        low = (base + 0.5 * widths[:, None] * shift[None]).min(axis=1)
+        keep &= origin @ plane.normal + low >= plane.offset + CLEARANCE_MARGIN
+    return keep
+
+
+def _tried_first(origin: np.ndarray, score: np.ndarray, size: float) -> np.ndarray:
+    """Indices of the windows to try, at most :data:`_TRIED_PER_FRAME`: the best window of each region of A first (a
+    stem as well as a head), then the next best of each."""
+    region = np.floor(origin / (size / 6.0)).astype(int)
+    order = np.argsort(-score)
+    _, first = np.unique(region[order], axis=0, return_index=True)
+    lead = order[np.sort(first)]
+    return np.concatenate([lead, order[~np.isin(order, lead)]])[:_TRIED_PER_FRAME]
+
+
+def _grasps_in_frame(R: np.ndarray, s: SurfaceSample, tree: cKDTree, cells: _Cells, size: float, com: np.ndarray,
+                     cone_max: float, obs: np.ndarray | None, planes: Sequence[Plane],
+                     loads: Sequence[np.ndarray]) -> list[GraspCandidate]:
+    """Up to :data:`_KEPT_PER_FRAME` grasps of the TCP orientation ``R`` (columns: x, closing line y, approach z in
+    A's frame), best scored first; ``cone_max`` [rad] the contact normals' largest lean off the closing line."""
+    h = cells.h
+    windows = _windows_in_frame(s.points @ R, cells)  # (x, y, z) of every sample in this orientation
+    if windows is None:
+        return []
+    lo, ii, kk, widths, yc, cover, band = windows
+    centre = np.stack([lo[0] + (ii + 0.5) * h, yc, lo[2] + (kk + 0.5) * h], 1)
+    origin = centre @ R.T  # TCP positions in A's frame
+    keep = _clear_of_planes(R, origin, widths, band, cells, planes)
+    if not keep.any():
+        return []
+    widths, origin, cover = widths[keep], origin[keep], cover[keep]
+    Ts = np.repeat(make_pose(R)[None], len(origin), 0)
+    Ts[:, :3, 3] = origin
+    arms = torque_arms(Ts, com, loads)
+    score = cover - 0.5 * np.linalg.norm(origin - com, axis=1) / size - ARM_WEIGHT * arms / size
+    out: list[GraspCandidate] = []
+    poor = 0
+    for j in _tried_first(origin, score, size):
+        w = float(widths[j])
+        if obs is not None and gripper.points_in_envelope((obs - origin[j]) @ R, w, CLEARANCE_MARGIN).any():
+            continue
+        cone, patch = contact_quality(s, Ts[j], w, tree=tree)
+        if cone > cone_max or patch < MIN_PATCH:
+            poor += 1
+            if poor >= _POOR_PER_FRAME and not out:  # this orientation meets A badly everywhere (a ball): the next
+                break
+            continue
+        out.append(GraspCandidate(Ts[j], w, float(score[j]) - cone / math.pi + min(patch, 0.012) / 0.012, cone, float(arms[j])))
+        if len(out) >= _KEPT_PER_FRAME:
+            break
+    return out
+
+
 def antipodal_grasps(mesh: trimesh.Trimesh, com: np.ndarray, friction: float = 0.8, max_grasps: int = 60,
                      obstacles: np.ndarray | None = None, planes: Sequence[Plane] = (), approach_within: tuple[np.ndarray, float] | None = None,
                      extra_closing: list[np.ndarray] | None = None, seed: int = 0,
@@ -197,106 +353,16 @@ def antipodal_grasps(mesh: trimesh.Trimesh, com: np.ndarray, friction: float = 0
     """
     s = sample or sample_surface(mesh, _SAMPLES, seed)
     size = float((mesh.bounds[1] - mesh.bounds[0]).max())
-    h = max(0.001, size / 120.0)  # grid cell [m]
+    cells = _Cells.of(max(0.001, size / 120.0))  # grid cell [m]: A's size over 120, at least 1 mm
     cone_max = CONE_SAFETY * math.atan(friction)
-    cx = int(round(gripper.CONTACT_HALF_X / h))
-    tx = int(math.ceil(gripper.TIP_HALF_X / h))
-    px = int(math.ceil(gripper.PALM_HALF_X / h))
-    pz = (int(math.floor(gripper.PALM_Z[0] / h)), int(math.floor(gripper.PALM_Z[1] / h)))
-    bx = int(math.ceil(gripper.BASE_HALF / h))
-    bz = (int(math.floor(gripper.WRIST_Z[0] / h)), int(math.floor(gripper.BASE_Z[1] / h)))
-    # per range of openings: the pads' contact band and the fingertips' reach (the fingers swing on an arc)
-    bands = []
-    for w0, w1 in gripper.opening_bands():
-        z0, z1 = gripper.contact_band(w0, w1)
-        reach = gripper.finger_reach(w0)
-        bands.append((w0, w1, (int(math.ceil(z0 / h)), int(math.floor(z1 / h))),
-                      (int(math.floor(gripper.TIP_Z0 / h)), int(math.ceil(reach / h))), gripper.envelope_corners(0.0, reach)))
-    ahead = max(b[2][1] for b in bands)  # [cells] the contact bands' furthest reach ahead of the TCP
     obs = None if obstacles is None or not len(obstacles) else np.asarray(obstacles, float)
     tree = cKDTree(s.points)
-    special = special_directions(mesh)
-    approaches = [*special, *(-d for d in special)]
-    closing = [*special, *(extra_closing or [])]
-    if approach_within is not None:  # and the closing lines square to both that approach and one of A's directions
-        d = np.asarray(approach_within[0], float)
-        approaches.append(d)
-        closing += [c / np.linalg.norm(c) for c in (np.cross(v, d) for v in special) if np.linalg.norm(c) > 0.2]
+    closing, approaches = _search_directions(mesh, extra_closing, approach_within)
     pool: list[GraspCandidate] = []
     for R in _frames(closing, approaches):
         if approach_within is not None and float(R[:, 2] @ approach_within[0]) < approach_within[1]:
             continue
-        q = s.points @ R  # (x, y, z) of every sample in this orientation
-        lo = q.min(axis=0)
-        lo[2] -= ahead * h  # TCP positions short of A along the approach too: the pads reach past the TCP onto it
-        ix = ((q[:, 0] - lo[0]) / h).astype(int)
-        iz = ((q[:, 2] - lo[2]) / h).astype(int)
-        nx, nz = ix.max() + 1, iz.max() + 1
-        ymax, ymin = _cell_extremes(ix * nz + iz, q[:, 1], nx, nz)
-        occupied = np.isfinite(ymax).astype(float)
-        palm = np.maximum(_box_window(occupied, (-px, px), pz, np.max, 0.0), _box_window(occupied, (-bx, bx), bz, np.max, 0.0)) == 0
-        if not palm.any():
-            continue
-        # across the closing line first (shared by every band), then along the approach per band
-        x_hi, x_lo = _window(ymax, 0, -cx, cx, np.max, -np.inf), _window(ymin, 0, -cx, cx, np.min, np.inf)
-        x_cover = _window(occupied, 0, -cx, cx, np.mean, 0.0)
-        t_hi, t_lo = _window(ymax, 0, -tx, tx, np.max, -np.inf), _window(ymin, 0, -tx, tx, np.min, np.inf)
-        found = []  # per band: (cell i, cell k, width, y centre, cover, band)
-        for b, (w0, w1, (cz0, cz1), fz, _) in enumerate(bands):
-            c_hi = _window(x_hi, 1, cz0, cz1, np.max, -np.inf)
-            c_lo = _window(x_lo, 1, cz0, cz1, np.min, np.inf)
-            with np.errstate(invalid="ignore"):
-                width = c_hi - c_lo
-                ok = palm & np.isfinite(width) & (width >= max(w0, gripper.MIN_GRASP_WIDTH)) & (width <= w1)
-            if not ok.any():
-                continue
-            # the part is no wider anywhere the fingertips sweep than at the contact (so the pads close on it)
-            ok &= (_window(t_hi, 1, fz[0], fz[1], np.max, -np.inf) <= c_hi + WIDTH_TOLERANCE)
-            ok &= (_window(t_lo, 1, fz[0], fz[1], np.min, np.inf) >= c_lo - WIDTH_TOLERANCE)
-            if not ok.any():
-                continue
-            ii, kk = np.nonzero(ok)
-            cover = _window(x_cover, 1, cz0, cz1, np.mean, 0.0)[ii, kk]
-            found.append((ii, kk, width[ii, kk], 0.5 * (c_hi[ii, kk] + c_lo[ii, kk]), cover, np.full(len(ii), b)))
-        if not found:
-            continue
-        ii, kk, widths, yc, cover, band = (np.concatenate(a) for a in zip(*found, strict=True))
-        centre = np.stack([lo[0] + (ii + 0.5) * h, yc, lo[2] + (kk + 0.5) * h], 1)
-        origin = centre @ R.T  # TCP positions in A's frame
-        keep = np.ones(len(origin), bool)
-        for plane in planes:  # the gripper's lowest corner over each plane, per window (corners move with the width)
-            base = np.stack([(c @ R.T) @ plane.normal for *_, c in bands])[band]  # (N, 56) at zero width, the band's reach
-            shift = _CORNER_SIDE * float(R[:, 1] @ plane.normal)  # d/d(w/2) of each corner's height
-            low = (base + 0.5 * widths[:, None] * shift[None]).min(axis=1)
-            keep &= origin @ plane.normal + low >= plane.offset + CLEARANCE_MARGIN
-        if not keep.any():
-            continue
-        ii, kk, widths, origin, cover = ii[keep], kk[keep], widths[keep], origin[keep], cover[keep]
-        Ts = np.repeat(make_pose(R)[None], len(origin), 0)
-        Ts[:, :3, 3] = origin
-        arms = torque_arms(Ts, com, loads)
-        score = cover - 0.5 * np.linalg.norm(origin - com, axis=1) / size - ARM_WEIGHT * arms / size
-        # the best window of each region of A first (a stem as well as a head), then the next best of each
-        region = np.floor(origin / (size / 6.0)).astype(int)
-        order = np.argsort(-score)
-        _, first = np.unique(region[order], axis=0, return_index=True)
-        lead = order[np.sort(first)]
-        tried = np.concatenate([lead, order[~np.isin(order, lead)]])[:_TRIED_PER_FRAME]
-        kept = poor = 0
-        for j in tried:
-            w = float(widths[j])
-            if obs is not None and gripper.points_in_envelope((obs - origin[j]) @ R, w, CLEARANCE_MARGIN).any():
-                continue
-            cone, patch = contact_quality(s, Ts[j], w, tree=tree)
-            if cone > cone_max or patch < MIN_PATCH:
-                poor += 1
-                if poor >= _POOR_PER_FRAME and not kept:  # this orientation meets A badly everywhere (a ball): the next
-                    break
-                continue
-            pool.append(GraspCandidate(Ts[j], w, float(score[j]) - cone / math.pi + min(patch, 0.012) / 0.012, cone, float(arms[j])))
-            kept += 1
-            if kept >= _KEPT_PER_FRAME:
-                break
+        pool += _grasps_in_frame(R, s, tree, cells, size, com, cone_max, obs, planes, loads)
     return _spread(keep_levered(pool, com, loads), size, max_grasps)
 
 

@@ -139,16 +139,9 @@ def _symmetry_of(mesh: trimesh.Trimesh, given, what: str) -> tuple[DetectedSymme
     return given_symmetry(mesh, symmetry_generators(given), what), "given"
 
 
-def derive_pair(folder: Path) -> LoadedPair:
-    """Derive every annotation of the pair in ``folder`` (no cache)."""
-    t0 = time.perf_counter()
-    folder = Path(folder)
-    where = f"pair folder {str(folder)!r}"
-    files = part_files(folder)
-    cfg: PairConfig = read_pair_config(folder)
+def _read_parts(files: dict[str, Path], cfg: PairConfig, where: str, derived: dict[str, str]) -> dict[str, trimesh.Trimesh]:
+    """A's and B's meshes in metres, repaired, in the files' frame; refused when out of size or interpenetrating."""
     factor = unit_scale(cfg.unit, cfg.scale, where)
-    derived: dict[str, str] = {}
-    notes: list[str] = []
     meshes: dict[str, trimesh.Trimesh] = {}
     for key in ("a", "b"):
         rep = repair_mesh(_scaled(read_mesh(files[key]), factor), f"{where}: part {key.upper()} ({files[key].name})")
@@ -162,6 +155,11 @@ def derive_pair(folder: Path) -> LoadedPair:
     if volume > MAX_OVERLAP:
         raise ConfigError(f"{where}: A and B interpenetrate by up to {depth * 1000:.1f} mm ({volume * 1e6:.2f} cm^3) in the "
                           "assembled pose; assembled parts must only touch (are both meshes in the same frame and unit?)")
+    return meshes
+
+
+def _masses(meshes: dict[str, trimesh.Trimesh], cfg: PairConfig, where: str, derived: dict[str, str]) -> dict:
+    """Each part's mass properties (kg, m, kg m^2); A must be light enough for the gripper to carry."""
     parts_cfg = {"a": cfg.a, "b": cfg.b}
     props = {k: mass_properties(meshes[k], parts_cfg[k].density, parts_cfg[k].mass, f"{where}: part {k.upper()}") for k in "ab"}
     if props["a"].mass > MAX_CARRIED_MASS:
@@ -171,23 +169,72 @@ def derive_pair(folder: Path) -> LoadedPair:
         how = "given" if parts_cfg[k].mass is not None else f"from density {props[k].density:.0f} kg/m^3"
         moments = ", ".join(f"{v:.3g}" for v in np.linalg.eigvalsh(props[k].inertia))
         derived[f"mass {k.upper()}"] = f"{props[k].mass:.3f} kg ({how}); principal moments of inertia {moments} kg m^2"
+    return props
+
+
+def _collision(meshes: dict[str, trimesh.Trimesh], derived: dict[str, str], notes: list[str]) -> dict:
+    """Each part's convex collision pieces, fitted so they reach at most :data:`FIT_TOLERANCE` into the partner."""
     pieces = {"a": collision_pieces(meshes["a"], meshes["b"], FIT_TOLERANCE), "b": collision_pieces(meshes["b"], meshes["a"], FIT_TOLERANCE)}
     for k in "ab":
         pc = pieces[k]
         derived[f"collision {k.upper()}"] = f"{len(pc.pieces)} convex pieces ({pc.method}), reach into the partner {pc.intrusion * 1000:.2f} mm"
         if pc.intrusion > FIT_TOLERANCE:
             notes.append(f"part {k.upper()}'s CoACD pieces reach {pc.intrusion * 1000:.2f} mm into its partner: the fit may bind")
-    detected = {}
-    for k in "ab":
-        detected[k], how = _symmetry_of(meshes[k], parts_cfg[k].symmetry, f"{where}: part {k.upper()}")
-        derived[f"symmetry {k.upper()}"] = f"{detected[k].describe()} ({how}, tolerance {detected[k].tolerance * 1000:.2f} mm)"
-    extra = [detected["a"].axis] if detected["a"].axis is not None else []
+    return pieces
+
+
+def _insertion_of(pieces: dict, meshes: dict[str, trimesh.Trimesh], axis_a: np.ndarray | None, cfg: PairConfig, where: str,
+                  derived: dict[str, str]):
+    """The insertion (files' frame): the given axis checked, else the free direction found (A's symmetry axis
+    ``axis_a`` among those tried)."""
+    extra = [axis_a] if axis_a is not None else []
     given_axis = None if cfg.insertion_axis is None else np.asarray(cfg.insertion_axis, float)
     ins = find_insertion(pieces["a"].pieces, pieces["b"].pieces, meshes["a"], meshes["b"], extra, given=given_axis, where=where)
     how = "given, checked" if given_axis is not None else "derived"
     derived["insertion"] = (f"{np.round(ins.insertion, 4).tolist()} in the files' frame ({how}; "
                             f"{ins.free} of {ins.tried} directions free), travel {ins.travel * 1000:.1f} mm, clearance "
                             f"{'none' if not math.isfinite(ins.clearance) else f'{ins.clearance * 1000:.2f} mm'}")
+    return ins
+
+
+def _start_of(canon: dict[str, trimesh.Trimesh], com_a: np.ndarray, sym_a: Symmetry, friction_a: float,
+              withdrawal: np.ndarray, cfg: PairConfig, where: str):
+    """A's rest poses (or stand) and grasps in the canonical frame: each grasp clear of B swept along the insertion
+    and of the table or wall beside B, and held near the line of the loads A meets in the hand."""
+    b_points = sample_surface(canon["b"], 4000, 1).points
+    obstacles = np.vstack([b_points - s * withdrawal for s in SWEEP])
+    planes = [Plane(withdrawal.copy(), 0.0)]  # the table (z >= 0) beside B, or the wall (y >= 0) behind it
+    try:
+        # the loads A meets in the hand: the insertion's push and gravity (canonical z is up at the place for both mounts)
+        loads = [-withdrawal, np.array([0.0, 0.0, -1.0])]
+        start = choose_start(canon["a"], com_a, sym_a, friction_a, obstacles, planes, force_stand=cfg.start == "stand",
+                             loads=loads)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    if cfg.start == "table" and any(r.stand is not None for r in start.rest_poses):
+        raise ConfigError(f"{where}: start = \"table\", but no stable pose on the table leaves a grasp from above clear of the "
+                          "table; remove the key to let A start on a stand")
+    return start
+
+
+def derive_pair(folder: Path) -> LoadedPair:
+    """Derive every annotation of the pair in ``folder`` (no cache)."""
+    t0 = time.perf_counter()
+    folder = Path(folder)
+    where = f"pair folder {str(folder)!r}"
+    files = part_files(folder)
+    cfg: PairConfig = read_pair_config(folder)
+    derived: dict[str, str] = {}  # what was derived, in words, for the report (in derivation order)
+    notes: list[str] = []
+    meshes = _read_parts(files, cfg, where, derived)
+    parts_cfg = {"a": cfg.a, "b": cfg.b}
+    props = _masses(meshes, cfg, where, derived)
+    pieces = _collision(meshes, derived, notes)
+    detected = {}
+    for k in "ab":
+        detected[k], how = _symmetry_of(meshes[k], parts_cfg[k].symmetry, f"{where}: part {k.upper()}")
+        derived[f"symmetry {k.upper()}"] = f"{detected[k].describe()} ({how}, tolerance {detected[k].tolerance * 1000:.2f} mm)"
+    ins = _insertion_of(pieces, meshes, detected["a"].axis, cfg, where, derived)
     mount = choose_mount(ins.withdrawal, cfg.mount)
     derived["mount"] = f"{mount} ({'given' if cfg.mount else 'derived from the insertion axis'})"
     frame = canonical_frame(meshes["a"], meshes["b"], ins.withdrawal, mount, detected["a"].axis, detected["a"].centre)
@@ -202,20 +249,8 @@ def derive_pair(folder: Path) -> LoadedPair:
         syms[k], dropped = symmetry_about(detected[k], origin_file, T[:3, :3])
         notes += [f"part {k.upper()}: {d}" for d in dropped]
     withdrawal = np.array([0.0, 0.0, 1.0]) if mount == "table" else np.array([0.0, 1.0, 0.0])
-    b_points = sample_surface(canon["b"], 4000, 1).points
-    obstacles = np.vstack([b_points - s * withdrawal for s in SWEEP])
-    planes = [Plane(withdrawal.copy(), 0.0)]  # the table (z >= 0) beside B, or the wall (y >= 0) behind it
     friction = {k: parts_cfg[k].friction if parts_cfg[k].friction is not None else DEFAULT_FRICTION for k in "ab"}
-    try:
-        # the loads A meets in the hand: the insertion's push and gravity (canonical z is up at the place for both mounts)
-        loads = [-withdrawal, np.array([0.0, 0.0, -1.0])]
-        start = choose_start(canon["a"], com["a"], syms["a"], friction["a"], obstacles, planes, force_stand=cfg.start == "stand",
-                             loads=loads)
-    except ConfigError as exc:
-        raise ConfigError(f"{where}: {exc}") from None
-    if cfg.start == "table" and any(r.stand is not None for r in start.rest_poses):
-        raise ConfigError(f"{where}: start = \"table\", but no stable pose on the table leaves a grasp from above clear of the "
-                          "table; remove the key to let A start on a stand")
+    start = _start_of(canon, com["a"], syms["a"], friction["a"], withdrawal, cfg, where)
     notes += list(start.notes)
     derived["rest poses"] = f"{len(start.rest_poses)} ({'on a stand' if start.rest_poses[0].stand is not None else 'on the table'})"
     derived["grasps"] = (f"{len(start.grasps)} antipodal, widths {min(g.width for g in start.grasps) * 1000:.1f}-"
