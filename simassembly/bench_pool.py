@@ -1,7 +1,7 @@
 """Benchmark: how much faster trials run on a pool (local processes or Ray) than serially.
 
     python -m simassembly.bench_pool [--task bread] [--policy oracle] [--trials 20] [--repeats 3]
-        [--workers 2] [--ray]
+        [--workers 2] [--backend ray [--address HOST:PORT]]
 
 Two figures per configuration, each the median of ``--repeats`` runs, the configurations taken in
 turn within each repeat so that a noisy machine slows them alike:
@@ -11,9 +11,10 @@ turn within each repeat so that a noisy machine slows them alike:
 * **warm**: wall time of the same N trials on a pool that already ran ``2 x workers`` other trials
   (seeds 100000+), in this process.
 
-Speed-ups are serial time over pool time. Between repeats it also measures the machine's own ceiling:
-how much faster ``--workers`` processes of a CPU-bound loop run than one (a shared host's cores may
-not scale). Every run's per-seed outcomes (success, failure reason,
+Serial and ``--workers`` local processes are always timed; ``--backend ray`` times a Ray pool too (a local
+Ray instance, or the cluster at ``--address``). Speed-ups are serial time over pool time. Between repeats
+it also measures the machine's own ceiling: how much faster ``--workers`` processes of a CPU-bound loop run
+than one (a shared host's cores may not scale). Every run's per-seed outcomes (success, failure reason,
 stage) are compared with the serial run's: a difference is an error (exit 1), not a slower number.
 """
 
@@ -30,8 +31,9 @@ import time
 from contextlib import closing
 from pathlib import Path
 
+from .cli import add_old_spelling
 from .errors import ConfigError, SimAssemblyError
-from .eval.backends import open_pool
+from .eval.backends import add_backend_arguments, check_backend, open_pool
 from .eval.runner import TrialJob, execute_jobs
 from .tasks import get_task
 
@@ -42,10 +44,13 @@ def _outcomes(trials: list[dict]) -> list[tuple]:
     return [(t["seed"], t["success"], t["failure"], t.get("stage")) for t in sorted(trials, key=lambda t: t["seed"])]
 
 
-def whole_command(task: str, policy: str, trials: int, workers: int, backend: str, out: Path) -> tuple[float, list[tuple]]:
+def whole_command(task: str, policy: str, trials: int, workers: int, backend: str, out: Path,
+                  address: str | None = None) -> tuple[float, list[tuple]]:
     """Wall seconds of one ``simassembly.run`` in a fresh process, and its per-seed outcomes."""
     cmd = [sys.executable, "-m", "simassembly.run", "--task", task, "--policy", policy, "--trials", str(trials),
            "--workers", str(workers), "--backend", backend, "--json", str(out)]
+    if address is not None:
+        cmd += ["--address", address]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
@@ -54,10 +59,11 @@ def whole_command(task: str, policy: str, trials: int, workers: int, backend: st
     return wall, _outcomes(json.loads(out.read_text())["trials"])
 
 
-def warm(task: str, policy: str, trials: int, workers: int, backend: str) -> tuple[float, list[tuple]]:
+def warm(task: str, policy: str, trials: int, workers: int, backend: str,
+         address: str | None = None) -> tuple[float, list[tuple]]:
     """Wall seconds of ``trials`` trials on a pool warmed by ``2 x workers`` others, and their outcomes."""
     spec = get_task(task)
-    with closing(open_pool(backend, workers)) as pool:
+    with closing(open_pool(backend, workers, address)) as pool:
         warmup = [TrialJob(spec, policy, WARM_SEED + i) for i in range(2 * workers)]
         execute_jobs(warmup, workers, lambda j, r: None, pool=pool)
         got = []
@@ -88,22 +94,25 @@ def cpu_ceiling(workers: int, n: int = 10_000_000) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m simassembly.bench_pool", description=__doc__.split("\n")[0])
-    p.add_argument("--task", default="bread")
+    p.add_argument("--task", default="bread", help="the task (one) [bread]")
     p.add_argument("--policy", default="oracle")
     p.add_argument("--trials", type=int, default=20)
     p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--ray", action="store_true", help="also time --backend ray on a local Ray instance")
+    add_backend_arguments(p, default_workers=2)
+    add_old_spelling(p, "--ray", "--backend ray", "backend", "store_const", const="ray")
     a = p.parse_args(argv)
+    if "," in a.task:  # one task per command: the timings are the task's
+        p.error(f"--task {a.task!r}: takes one task; run the command once per task")
     try:
         get_task(a.task)
+        check_backend(a.backend, a.workers, a.address)
         if a.trials < 1 or a.repeats < 1 or not 2 <= a.workers <= (os.cpu_count() or 2) * 4:
             raise ConfigError(f"--trials {a.trials} and --repeats {a.repeats} must be >= 1, --workers {a.workers} >= 2")
     except SimAssemblyError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     configs = [("serial", 1, "local"), (f"local x{a.workers}", a.workers, "local")]
-    if a.ray:
+    if a.backend == "ray":
         configs.append((f"ray x{a.workers}", a.workers, "ray"))
     cold: dict[str, list[float]] = {c[0]: [] for c in configs}
     hot: dict[str, list[float]] = {c[0]: [] for c in configs}
@@ -114,9 +123,10 @@ def main(argv: list[str] | None = None) -> int:
             for name, workers, backend in configs:
                 for kind, store in (("whole", cold), ("warm", hot)):
                     if kind == "whole":
-                        wall, outcomes = whole_command(a.task, a.policy, a.trials, workers, backend, Path(tmp) / f"{rep}.json")
+                        wall, outcomes = whole_command(a.task, a.policy, a.trials, workers, backend, Path(tmp) / f"{rep}.json",
+                                                       a.address if backend == "ray" else None)
                     else:
-                        wall, outcomes = warm(a.task, a.policy, a.trials, workers, backend)
+                        wall, outcomes = warm(a.task, a.policy, a.trials, workers, backend, a.address if backend == "ray" else None)
                     reference = reference or outcomes
                     if outcomes != reference:
                         print(f"error: {name} ({kind}) gave other per-seed outcomes than the serial run:\n"

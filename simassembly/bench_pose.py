@@ -25,15 +25,17 @@ from .sim.sensor import sensor_names
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m simassembly.bench_pose", description=__doc__.split("\n")[0])
-    p.add_argument("--task", required=True)
+    p.add_argument("--task", required=True, help="the task (one)")
     p.add_argument("--policy", default="twobytwo", help=f"one of: {', '.join(POLICY_NAMES)}")
-    p.add_argument("--checkpoint", default=None)
+    p.add_argument("--checkpoint", default=None, help="the model file [the policy's checkpoint for the task]")
     p.add_argument("--shapes", type=int, default=20)
     p.add_argument("--data", type=Path, default=DEFAULT_DIR)
     p.add_argument("--card", type=Path, default=None, help="append the table to this model card")
     p.add_argument("--sensor", default="ideal", help=f"the camera clouds' depth-sensor model, one of {', '.join(sensor_names())} [ideal]")
     p.add_argument("--sensor-noise-scale", type=float, default=1.0, metavar="K", help="factor on the sensor's noise, >= 0 [1]")
     a = p.parse_args(argv)
+    if "," in a.task:  # one task per command: its dataset and table are the task's
+        p.error(f"--task {a.task!r}: takes one task; run the command once per task")
     try:
         if a.shapes < 1:
             raise SimAssemblyError(f"--shapes {a.shapes}: must be >= 1")

@@ -1,6 +1,6 @@
 """Point accuracy of the simulated scan per depth-sensor model: the command line of :mod:`simassembly.eval.scan_accuracy`.
 
-    python -m simassembly.bench_scan_accuracy [--task T ...] [--sensor NAME ...] [--sensor-noise-scale K]
+    python -m simassembly.bench_scan_accuracy [--task T[,T...] ...] [--sensor NAME ...] [--sensor-noise-scale K]
         [--seeds N] [--seed S] [--unfiltered]
 
 For each task (default: all) and sensor preset (default: all), the scenes of trial seeds S..S+N-1 at their
@@ -18,6 +18,7 @@ import sys
 import time
 from dataclasses import replace
 
+from .cli import add_task_argument, tasks_of
 from .errors import ConfigError, SimAssemblyError
 from .eval.scan_accuracy import format_accuracy_table, scan_accuracy
 from .sim.renderer import check_gl_env, check_renderer
@@ -28,7 +29,7 @@ from .tasks import get_task, task_choices, task_names
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m simassembly.bench_scan_accuracy",
                                 description="Distance of scanned points to the true surfaces, per sensor model.")
-    p.add_argument("--task", action="append", default=None, help=f"repeatable; one of {task_choices()}, or PATH.toml [all]")
+    add_task_argument(p, f"tasks, each one of {task_choices()}, or PATH.toml [all]")
     p.add_argument("--sensor", action="append", default=None, help=f"repeatable; one of {', '.join(sensor_names())} [all]")
     p.add_argument("--sensor-noise-scale", type=float, default=1.0, metavar="K", help="factor on every sensor's noise [1]")
     p.add_argument("--seeds", type=int, default=10, help="trial seeds per task, >= 1 [10]")
@@ -50,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
             sensors[label] = model
             if a.unfiltered and not model.depth_filter.is_off:
                 sensors[f"{label} (no filter)"] = replace(model, depth_filter=DepthFilter())
-        tasks = [get_task(t) for t in (a.task or task_names())]
+        tasks = [get_task(t) for t in (tasks_of(a) or task_names())]
         check_gl_env()
         check_renderer()
     except SimAssemblyError as exc:

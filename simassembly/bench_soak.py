@@ -1,14 +1,14 @@
 """Soak test: many learned trials in one process; memory and file handles must stay flat.
 
-    python -m simassembly.bench_soak [--trials 1000] [--policy twobytwo] [--tasks cup,flower,bread,plug]
-        [--every 50] [--csv PATH]
+    python -m simassembly.bench_soak [--trials 1000] [--policy twobytwo] [--task cup,flower,bread,plug]
+        [--every 50] [--out PATH]
 
 Trials run in this process (the one a serial run uses, and the one a pool's workers resemble),
 the tasks taken in turn and seed i for trial i, so every trial builds a new scene, a new MuJoCo
 model and a new render target. Every ``--every`` trials it samples the resident set size (VmRSS),
 the open file descriptors, the renderers perception keeps and the MjrContexts built so far. It prints the samples and the growth of
-RSS from trial 100 (after warm-up: caches filled, networks loaded) to the last trial; ``--csv``
-keeps the samples. Exit 1 when RSS grew 10% or more, or file descriptors grew.
+RSS from trial 100 (after warm-up: caches filled, networks loaded) to the last trial; ``--out``
+keeps the samples (a CSV file). Exit 1 when RSS grew 10% or more, or file descriptors grew.
 """
 
 from __future__ import annotations
@@ -21,8 +21,10 @@ import sys
 import time
 from pathlib import Path
 
+from .cli import add_out_argument, add_task_argument, tasks_of
 from .errors import ConfigError, SimAssemblyError
 from .eval.runner import LocalPool, TrialJob
+from .outputs import check_output_file
 from .tasks import get_task
 
 WARM_TRIAL = 100  # RSS growth is measured from here: after every task's caches and networks are loaded
@@ -59,14 +61,13 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m simassembly.bench_soak", description=__doc__.split("\n")[0])
     p.add_argument("--trials", type=int, default=1000)
     p.add_argument("--policy", default="twobytwo")
-    p.add_argument("--tasks", default="cup,flower,bread,plug")
+    add_task_argument(p, "tasks, taken in turn", default=("cup", "flower", "bread", "plug"))
     p.add_argument("--every", type=int, default=50, help="sample every N trials [50]")
-    p.add_argument("--csv", type=Path, default=None, help="write the samples here")
+    add_out_argument(p, "write the samples to this CSV file", old=("--csv",), type=Path, default=None)
     a = p.parse_args(argv)
     try:
-        specs = [get_task(t.strip()) for t in a.tasks.split(",") if t.strip()]
-        if not specs:
-            raise ConfigError("--tasks: give at least one task")
+        specs = [get_task(t) for t in tasks_of(a)]
+        out = check_output_file(a.out, "--out") if a.out is not None else None  # before the first trial
         if a.trials <= WARM_TRIAL or a.every < 1:
             raise ConfigError(f"--trials {a.trials} must be > {WARM_TRIAL} (the warm-up), --every {a.every} >= 1")
     except SimAssemblyError as exc:
@@ -92,8 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     jobs = (TrialJob(specs[i % len(specs)], a.policy, i) for i in range(a.trials))
     with LocalPool(1) as pool:
         pool.run(jobs, record)
-    if a.csv is not None:
-        with open(a.csv, "w", newline="") as f:
+    if out is not None:
+        with open(out, "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(samples[0]))
             w.writeheader()
             w.writerows(samples)

@@ -24,6 +24,7 @@ import time
 
 import mujoco
 
+from .errors import ConfigError, SimAssemblyError
 from .eval.trial import run_trial
 from .policies import make_policy
 from .tasks import get_task
@@ -95,7 +96,7 @@ def time_scans(task, seeds, baseline: bool = False) -> dict[str, list[float]]:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m simassembly.bench_trial")
-    p.add_argument("--task", default="bread")
+    p.add_argument("--task", default="bread", help="the task (one) [bread]")
     p.add_argument("--trials", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--policy", default="oracle", help="policy of the trials (default oracle: no camera scan)")
@@ -105,8 +106,17 @@ def main(argv: list[str] | None = None) -> int:
                         "model, two passes per camera), interleaved on the same scenes, and compare the clouds")
     p.add_argument("--workers", type=int, default=0, help="also time the trials with this many worker processes")
     a = p.parse_args(argv)
-    task = get_task(a.task)
-    policy = make_policy(a.policy, task=task.name)
+    if "," in a.task:  # one task per command: the timings are the task's
+        p.error(f"--task {a.task!r}: takes one task; run the command once per task")
+    try:  # every flag checked before the first trial
+        if a.trials < 1 or a.seed < 0 or a.workers < 0:
+            raise ConfigError(f"--trials {a.trials} / --seed {a.seed} / --workers {a.workers}: need >= 1 trial from a seed "
+                              ">= 0, and >= 0 workers")
+        task = get_task(a.task)
+        policy = make_policy(a.policy, task=task.name)
+    except SimAssemblyError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     results = [run_trial(task, policy, a.seed + i) for i in range(a.trials)]
     total = time.perf_counter() - t0

@@ -44,7 +44,7 @@ def parse_randomise(text: str) -> tuple[float, float]:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m simassembly.dataset", description="Write a pose-learning dataset (npz).")
-    p.add_argument("--task", required=True)
+    p.add_argument("--task", required=True, help="the task (one)")
     p.add_argument("--split", default="train", help=f"shape seeds to use, one of {', '.join(SPLITS)} [train]")
     p.add_argument("--shapes", type=int, default=200, help="number of shape seeds (from the split's start)")
     p.add_argument("--points", type=int, default=1024, help="points per cloud, >= 16 [1024]")
@@ -57,6 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sensor-randomise", default=None, metavar="LO,HI",
                    help="per sample, scale each noise magnitude again by a factor drawn from [LO, HI] [off]")
     a = p.parse_args(argv)
+    if "," in a.task:  # one task per command: its output is named by it
+        p.error(f"--task {a.task!r}: takes one task; run the command once per task")
     try:
         # every check before the first shape is generated: a bad flag or folder costs nothing
         if a.shapes < 1 or a.points < 16:

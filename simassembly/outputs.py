@@ -123,7 +123,7 @@ def check_output_dir(path: str | os.PathLike, what: str, force: bool = False) ->
 
     Accepted: an absent path that can be created (the nearest existing ancestor is a writable folder), an
     empty writable folder, or a non-empty writable folder when ``force`` is set (the refusal names
-    ``--force``: files in it may be overwritten). A file, FIFO, socket or device is refused with a
+    ``--fresh``: files in it may be overwritten). A file, FIFO, socket or device is refused with a
     :class:`ConfigError`. Nothing is created or changed.
     """
     target, shown, st = _inspect(path, what)
@@ -137,7 +137,7 @@ def check_output_dir(path: str | os.PathLike, what: str, force: bool = False) ->
         if entries:
             listed = ", ".join(entries[:5]) + (", ..." if len(entries) > 5 else "")
             raise ConfigError(f"{what} {shown}: the folder is not empty ({len(entries)} entries: {listed}); "
-                              "pass --force to write into it anyway (files of the same name are replaced)")
+                              "pass --fresh to write into it anyway (files of the same name are replaced)")
     return target
 
 

@@ -1,8 +1,8 @@
 """Mesh pairs from the command line: export procedural pairs as pair folders, inspect a pair, import 2BY2.
 
-    python -m simassembly.pairs export --task cup --split test --out DIR [--shapes N] [--force]
+    python -m simassembly.pairs export --task cup --split test --out DIR [--shapes N] [--fresh]
     python -m simassembly.pairs inspect DIR [--picture PATH | --no-picture]
-    python -m simassembly.pairs import-2by2 ROOT --out DIR [--size METRES] [--force]
+    python -m simassembly.pairs import-2by2 ROOT --out DIR [--size METRES] [--fresh]
     python -m simassembly.pairs roundtrip --task cup [--split test] [--shapes N]
 
 ``export`` writes one pair folder per shape seed of the split (``DIR/<task>_<seed>/``: both meshes and a minimal
@@ -23,6 +23,7 @@ import math
 import sys
 from pathlib import Path
 
+from .cli import add_fresh_argument
 from .errors import ConfigError, SimAssemblyError
 from .outputs import check_output_dir, check_output_file
 
@@ -71,13 +72,13 @@ def split_seeds(task, split: str, shapes: int | None) -> list[int]:
     return seeds
 
 
-def export(task_name: str, split: str, out: Path, shapes: int | None, force: bool) -> list[Path]:
+def export(task_name: str, split: str, out: Path, shapes: int | None, fresh: bool) -> list[Path]:
     from .meshpairs.export import export_pair
     from .tasks import get_task
 
     task = get_task(task_name)
     seeds = split_seeds(task, split, shapes)
-    out = check_output_dir(out, "--out", force=force)
+    out = check_output_dir(out, "--out", force=fresh)
     check_output_file(out / "pairs.toml", "--out")
     pairs = [(f"{task.name}_{s}", task.make_pair(s)) for s in seeds]  # every pair made before anything is written
     written = [export_pair(pair, out / name, comment=f"task {task.name}, shape seed {pair.shape_seed}") for name, pair in pairs]
@@ -161,30 +162,32 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m simassembly.pairs", description="Mesh pairs: export, inspect, import 2BY2.")
     sub = p.add_subparsers(dest="command", required=True)
     e = sub.add_parser("export", help="write a task's procedural pairs as pair folders (meshes and a minimal pair.toml)")
-    e.add_argument("--task", required=True)
+    e.add_argument("--task", required=True, help="the task (one)")
     e.add_argument("--split", default="test", help="test or train [test]")
     e.add_argument("--shapes", type=int, default=None, help="only the first N shape seeds of the split")
-    e.add_argument("--out", type=Path, required=True, help="output folder (absent or empty unless --force)")
-    e.add_argument("--force", action="store_true", help="write into a non-empty folder")
+    e.add_argument("--out", type=Path, required=True, help="output folder (absent or empty unless --fresh)")
+    add_fresh_argument(e, "write into a non-empty folder (pair folders of the same name are replaced)", old=("--force",))
     i = sub.add_parser("inspect", help="print what a pair folder gives and what is derived, and draw it")
     i.add_argument("folder", type=Path)
     i.add_argument("--picture", type=Path, default=None, help="where the picture goes [<pair folder>/inspect.png]")
     i.add_argument("--no-picture", dest="draw", action="store_false", help="print only")
     t = sub.add_parser("import-2by2", help="the 2BY2 dataset's <family>/<id>/partA_new.obj, partB_new.obj as pair folders")
     t.add_argument("root", type=Path)
-    t.add_argument("--out", type=Path, required=True, help="output folder (absent or empty unless --force)")
+    t.add_argument("--out", type=Path, required=True, help="output folder (absent or empty unless --fresh)")
     t.add_argument("--size", type=float, default=0.2, help="each pair's size across [m]: 2BY2 keeps none (its pairs are 3.0 "
                    "units across) [0.2]")
-    t.add_argument("--force", action="store_true", help="write into a non-empty folder")
+    add_fresh_argument(t, "write into a non-empty folder (pair folders of the same name are replaced)", old=("--force",))
     r = sub.add_parser("roundtrip", help="export a split, derive it back, compare symmetry and insertion axis with the "
                        "generator's")
-    r.add_argument("--task", required=True)
+    r.add_argument("--task", required=True, help="the task (one)")
     r.add_argument("--split", default="test", help="test or train [test]")
     r.add_argument("--shapes", type=int, default=None, help="only the first N shape seeds of the split")
     a = p.parse_args(argv)
+    if "," in getattr(a, "task", ""):  # one task per command: the pair folders are named by it
+        p.error(f"--task {a.task!r}: takes one task; run the command once per task")
     try:
         if a.command == "export":
-            written = export(a.task, a.split, a.out, a.shapes, a.force)
+            written = export(a.task, a.split, a.out, a.shapes, a.fresh)
             print(f"wrote {len(written)} pair folders and pairs.toml to {a.out}; run them with: "
                   f"python -m simassembly.run --pairs {a.out} --policy oracle --trials {len(written)}")
             return 0
@@ -194,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
             return roundtrip(a.task, a.split, a.shapes)
         from .meshpairs.twobytwo import import_twobytwo
 
-        out = check_output_dir(a.out, "--out", force=a.force)
+        out = check_output_dir(a.out, "--out", force=a.fresh)
         split = import_twobytwo(a.root, out, a.size)
         print(f"imported {sum(1 for _ in out.glob('*/*/pair.toml'))} pairs into {out} (split: "
               + ", ".join(f"{k} {len(v)}" for k, v in split.items()) + f"); run them with: python -m simassembly.run --pairs {out}")

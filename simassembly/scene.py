@@ -4,7 +4,7 @@
 
 writes ``DIR/scene.xml`` with its meshes beside it; it loads on its own
 (``python -m mujoco.viewer --mjcf DIR/scene.xml``). ``DIR`` must be absent or empty, or
-``--force`` is needed: nothing is overwritten by accident.
+``--fresh`` is needed: nothing is overwritten by accident.
 """
 
 from __future__ import annotations
@@ -13,15 +13,16 @@ import argparse
 import sys
 from pathlib import Path
 
+from .cli import add_fresh_argument
 from .errors import ConfigError, SimAssemblyError
 from .outputs import check_output_dir, check_output_file
 from .sim.renderer import check_gl_env
 
 
-def check_export_dir(out: Path, force: bool) -> Path:
-    """The folder to export into (symlinks resolved): absent or empty, or non-empty with ``force``; the files the
+def check_export_dir(out: Path, fresh: bool) -> Path:
+    """The folder to export into (symlinks resolved): absent or empty, or non-empty with ``fresh``; the files the
     export replaces (``scene.xml``, ``meshes/``) must be of the right kind."""
-    out = check_output_dir(out, "--out", force=force)
+    out = check_output_dir(out, "--out", force=fresh)
     check_output_file(out / "scene.xml", "--out")
     check_output_dir(out / "meshes", "--out", force=True)
     return out
@@ -29,16 +30,17 @@ def check_export_dir(out: Path, force: bool) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m simassembly.scene", description=__doc__.split("\n")[0])
-    parser.add_argument("--task", required=True)
+    parser.add_argument("--task", required=True, help="the task (one)")
     parser.add_argument("--seed", type=int, default=0, help="trial seed (shape and initial pose), >= 0 [default 0]")
-    parser.add_argument("--out", type=Path, required=True, help="output folder (absent or empty unless --force)")
-    parser.add_argument("--force", action="store_true", help="export into a non-empty folder, replacing scene.xml "
-                        "and the meshes it names")
+    parser.add_argument("--out", type=Path, required=True, help="output folder (absent or empty unless --fresh)")
+    add_fresh_argument(parser, "export into a non-empty folder, replacing scene.xml and the meshes it names", old=("--force",))
     args = parser.parse_args(argv)
+    if "," in args.task:  # one scene per command
+        parser.error(f"--task {args.task!r}: takes one task; run the command once per task")
     try:
         if args.seed < 0:
             raise ConfigError(f"--seed {args.seed}: must be an integer >= 0")
-        out = check_export_dir(args.out, args.force)
+        out = check_export_dir(args.out, args.fresh)
         check_gl_env(rendering=False)  # mujoco's own import refuses an unknown MUJOCO_GL: check it first
         from .eval.trial import trial_shape_seed
         from .seeding import trial_rng

@@ -104,7 +104,7 @@ def test_dir_rules(tmp_path):
     full = tmp_path / "full"
     full.mkdir()
     (full / "scene.xml").write_text("<mujoco/>")
-    with pytest.raises(ConfigError, match=r"--out .*full: the folder is not empty \(1 entries: scene.xml\); pass --force"):
+    with pytest.raises(ConfigError, match=r"--out .*full: the folder is not empty \(1 entries: scene.xml\); pass --fresh"):
         check_output_dir(full, "--out")
     assert check_output_dir(full, "--out", force=True) == full
     (tmp_path / "file").write_text("x")
@@ -166,11 +166,34 @@ def test_scene_export_refuses_bad_output_and_seed(tmp_path, capsys, monkeypatch)
     (full / "notes.txt").write_text("keep me")
     cases = [(["--out", str(tmp_path / "file")], "is a regular file, not a folder"),
              (["--out", str(tmp_path / "new"), "--seed", "-1"], "--seed -1: must be an integer >= 0"),
-             (["--out", str(full)], "pass --force")]
+             (["--out", str(full)], "pass --fresh")]
     for flags, words in cases:
         assert sc.main(["--task", "bread", *flags]) == 2
         assert words in capsys.readouterr().err
     assert (full / "notes.txt").read_text() == "keep me" and not (tmp_path / "new").exists()
+    # one task per scene: a list is refused, naming it
+    with pytest.raises(SystemExit) as exc:
+        sc.main(["--task", "bread,cup", "--out", str(tmp_path / "new")])
+    assert exc.value.code == 2 and "--task 'bread,cup': takes one task" in capsys.readouterr().err
+
+
+def test_scene_force_is_an_old_spelling_of_fresh(tmp_path, capsys, monkeypatch):
+    import simassembly.scene as sc
+
+    class Stop(Exception):
+        pass
+
+    seen = []
+
+    def stop(out, fresh):
+        seen.append(fresh)
+        raise Stop
+
+    monkeypatch.setattr(sc, "check_export_dir", stop)
+    for flag in ("--fresh", "--force"):
+        with pytest.raises(Stop):
+            sc.main(["--task", "bread", "--out", str(tmp_path), flag])
+    assert seen == [True, True] and "--force is an old spelling of --fresh" in capsys.readouterr().err
 
 
 @needs_procfs

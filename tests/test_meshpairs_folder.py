@@ -236,8 +236,14 @@ def test_export_writes_meshes_and_a_minimal_pair_toml_only(tmp_path, capsys):
     assert settings["insertion"] == {"search_radius_mm": pytest.approx(ins.search_radius * 1000),
                                      "search_pitch_mm": pytest.approx(ins.search_pitch * 1000), "search_pattern": ins.search_pattern,
                                      "seek_depth_mm": pytest.approx(ins.seek_depth * 1000)}
-    assert pairs_cli.main(["export", "--task", "cup", "--shapes", "1", "--out", str(out)]) == 2  # not empty: --force
-    assert "--force" in capsys.readouterr().err
+    assert pairs_cli.main(["export", "--task", "cup", "--shapes", "1", "--out", str(out)]) == 2  # not empty: --fresh
+    assert "--fresh" in capsys.readouterr().err
+    assert pairs_cli.main(["export", "--task", "cup", "--shapes", "1", "--out", str(out), "--fresh"]) == 0
+    assert pairs_cli.main(["export", "--task", "cup", "--shapes", "1", "--out", str(out), "--force"]) == 0  # the old spelling
+    assert "--force is an old spelling of --fresh" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        pairs_cli.main(["export", "--task", "cup,bread", "--out", str(out)])
+    assert exc.value.code == 2 and "--task 'cup,bread': takes one task" in capsys.readouterr().err
 
 
 def _fake_twobytwo(root, bad_cloud=False):

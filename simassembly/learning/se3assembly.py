@@ -98,5 +98,5 @@ class SE3AssemblyNet(nn.Module):
         return self.forward(points_a, points_b, info_a, info_b)
 
     def training_poses(self, batch: dict) -> tuple[PoseOutput, PoseOutput]:
-        """Poses to put in the loss for a training batch (see ``train.make_batch``): one joint pass."""
+        """Poses to put in the loss for a training batch (see ``training.make_batch``): one joint pass."""
         return self.forward(batch["pts_a"], batch["pts_b"], batch["info_a"], batch["info_b"])

@@ -371,7 +371,7 @@ class TwoStepNet(nn.Module):
         return pose_a, pose_b
 
     def training_poses(self, batch: dict) -> tuple[PoseOutput, PoseOutput]:
-        """Poses for the loss on a training batch (``train.make_batch``): Branch A gets B in its
+        """Poses for the loss on a training batch (``training.make_batch``): Branch A gets B in its
         *ground-truth* canonical pose (the paper's two-step training), or B as observed (joint)."""
         pose_b = self.branch_b(batch["pts_b"], batch["info_b"])
         ctx = self.context_b(batch["pts_b"], pose_b) if self.cfg.joint else batch["canon_b"]

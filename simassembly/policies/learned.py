@@ -81,7 +81,7 @@ def expected_network(policy: str):
 
 
 class LearnedPosePolicy(Policy):
-    """Any checkpoint of :mod:`simassembly.train` as a policy.
+    """Any checkpoint of :mod:`simassembly.learning.training` as a policy.
 
     The checkpoint must hold the network the policy ``name`` is (its ``LEARNED`` spec's training flags: an
     SE(3)-Assembly file is not ``twobytwo``) and, when ``task`` is given, must have been trained on that
