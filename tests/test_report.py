@@ -275,10 +275,11 @@ def test_run_with_a_bad_report_exits_2_before_any_trial(tmp_path, capsys, monkey
 
 def test_compare_with_a_bad_report_exits_2_before_any_trial(tmp_path, capsys, monkeypatch):
     import simassembly.compare as compare
+    import simassembly.eval.compare as compare_lib
 
     bad = tmp_path / "taken"
     bad.write_text("x")
-    monkeypatch.setattr(compare, "run_robot", lambda *a, **k: pytest.fail("a trial ran"))
+    monkeypatch.setattr(compare_lib, "run_robot", lambda *a, **k: pytest.fail("a trial ran"))
     assert compare.main(["--tasks", "bread", "--policies", "oracle", "--trials", "1", "--no-pose",
                          "--out", str(tmp_path / "out"), "--report", str(bad)]) == 2
     err = capsys.readouterr().err
@@ -305,13 +306,14 @@ def test_an_interrupted_run_keeps_its_results_file_and_reports_what_finished(tmp
 
 def test_compare_writes_one_section_per_task_and_policy(tmp_path, capsys, monkeypatch):
     import simassembly.compare as compare
+    import simassembly.eval.compare as compare_lib
 
-    def fake_robot(entries, tasks, seed, trials, *a, **k):
+    def fake_robot(entries, tasks, spec, *a, **k):
         return {(e.label, t): [_trial(s, None if (s + i) % 2 else "pose_out_of_tolerance",
                                       "assembled" if (s + i) % 2 else "settled", t, e.spec)
-                               for s in range(seed, seed + trials)] for i, e in enumerate(entries) for t in tasks}, 0
+                               for s in spec.seeds] for i, e in enumerate(entries) for t in tasks}, 0
 
-    monkeypatch.setattr(compare, "run_robot", fake_robot)
+    monkeypatch.setattr(compare_lib, "run_robot", fake_robot)
     rep = tmp_path / "rep"
     assert compare.main(["--tasks", "bread", "--policies", "oracle,noisy=noisy-oracle", "--trials", "3", "--no-pose",
                          "--out", str(tmp_path / "out"), "--report", str(rep)]) == 0
