@@ -146,8 +146,8 @@ def run_identity(spec: RunSpec, task: TaskSpec, fingerprint: str | None, vary: S
     out["task"] = task.name
     out["task_file_sha256"] = task.sha256
     out["policy_fingerprint"] = fingerprint
-    if "sensor" not in vary and "sensor_noise_scale" not in vary:
-        out["sensor_sha256"] = sensor_digest(spec.sensor_model())
+    if "sensor" not in vary:  # a store varying the scale keeps its preset's digest (at K = 1): an edited preset is another sensor
+        out["sensor_sha256"] = sensor_digest(spec.sensor_model() if "sensor_noise_scale" not in vary else get_sensor(spec.sensor))
     out["versions"] = {"perception": perception_tag(spec.sensor_model()), "planner": PLANNER_VERSION, "control": CONTROL_VERSION,
                        **({"refinement": OUTLINE_REFINEMENT_VERSION} if outline_acts else {})}
     return out
@@ -184,7 +184,7 @@ def add_spec_arguments(parser: argparse.ArgumentParser, cls: type = RunSpec, ski
         if not meta.get("cli", False) or f.name in skip:
             continue
         shown = _show(f, (defaults or {}).get(f.name, f.default))
-        kw: dict = dict(dest=f"spec_{f.name}", metavar=meta.get("metavar"), help=f"{_help(f)} [{shown or 'none'}]")
+        kw: dict = dict(dest=f"spec_{f.name}", metavar=meta.get("metavar") or f.name.upper(), help=f"{_help(f)} [{shown or 'none'}]")
         if meta.get("repeat"):
             kw.update(action="append", default=None, help=f"{_help(f)} (repeatable)")
         else:
