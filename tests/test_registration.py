@@ -214,12 +214,14 @@ def test_resume_refuses_realistic_trials_of_an_older_pipeline_and_keeps_ideal_on
 
 def test_datasets_and_sweeps_record_the_pipeline():
     from simassembly.eval.datasets import build_dataset
-    from simassembly.eval.sensor_sweep import SensorSweepConfig, store_key
+    from simassembly.eval.sensor_sweep import SensorSweepConfig, base_spec
+    from simassembly.eval.spec import run_identity
     from simassembly.sim.sensor import PERCEPTION_VERSION, perception_tag
 
     task = get_task("cup")
     data = build_dataset(task, split="train", n_shapes=1, n_points=64, progress=False, sensor="realistic")
     assert str(data["perception"]) == f"v{PERCEPTION_VERSION}" == perception_tag(REALISTIC)
     assert perception_tag(get_sensor("ideal")) == "exact"
-    key = store_key(task, SensorSweepConfig(tasks=("cup",), scales=(0.0, 1.0), policy="oracle"), None)
-    assert key["perception_version"] == PERCEPTION_VERSION
+    key = run_identity(base_spec(SensorSweepConfig(tasks=("cup",), scales=(0.0, 1.0), policy="oracle"), task), task, None,
+                       vary=("sensor_noise_scale",))
+    assert key["versions"]["perception"] == f"v{PERCEPTION_VERSION}"

@@ -9,19 +9,17 @@ import pytest
 
 import simassembly.eval.sensor_sweep as sensor_lib
 from simassembly.errors import ConfigError
+from simassembly.eval import runner
 from simassembly.eval.metrics import success_interval
 from simassembly.eval.sensor_sweep import (
     SensorSweepConfig,
     SensorTrialRecord,
     half_success_scale,
-    load_store,
     prepare,
-    run_sensor_sweep,
-    save_store,
     scale_row,
-    store_key,
     task_rows,
 )
+from simassembly.eval.sweep import close
 from simassembly.eval.trial import TrialResult
 from simassembly.sim.sensor import get_sensor, noisy_sensor_names
 from simassembly.sweep import main as sweep_main
@@ -32,10 +30,11 @@ from simassembly.tasks import get_task
 @pytest.fixture
 def no_trials(monkeypatch):
     """Any trial the sweep starts fails the test: bad input must exit before the first one."""
-    def refuse(**kwargs):
+    def refuse(*args, **kwargs):
         raise AssertionError("a trial was started")
 
-    monkeypatch.setattr(sensor_lib, "execute_jobs", refuse)
+    monkeypatch.setattr(runner, "run_job", refuse)
+    monkeypatch.setattr(sensor_lib, "open_pool", refuse)
 
 
 # ------------------------------------------------------------------------------------------- flags
@@ -54,6 +53,7 @@ def no_trials(monkeypatch):
     (["--checkpoint-dir", "no/such/folder"], ["--checkpoint-dir no/such/folder", "not a folder"]),
     (["--task", "toast"], ["toast", "cup", "plug"]),
     (["--policy-opt", "threads"], ["--policy-opt", "'threads'", "KEY=VALUE"]),
+    (["--outline-refinement", "maybe"], ["--outline-refinement", "'maybe'", "on, off"]),
 ])
 def test_bad_flags_exit_2_naming_the_value_before_any_trial(args, named, capsys, tmp_path, no_trials):
     opts = {"--task": "cup", "--sensor-noise": "0,1", "--trials": "2", "--out": str(tmp_path / "out")}
@@ -63,7 +63,10 @@ def test_bad_flags_exit_2_naming_the_value_before_any_trial(args, named, capsys,
             opts[flag] = value
         else:
             extra += [flag, value]
-    assert sweep_main([*(x for kv in opts.items() for x in kv), *extra]) == 2
+    try:
+        assert sweep_main([*(x for kv in opts.items() for x in kv), *extra]) == 2
+    except SystemExit as exc:  # argparse refuses a value its flag's type rejects with its own exit 2
+        assert exc.code == 2
     err = capsys.readouterr().err
     for word in named:
         assert word in err, (word, err)
@@ -73,7 +76,8 @@ def test_bad_flags_exit_2_naming_the_value_before_any_trial(args, named, capsys,
 
 
 def test_sensor_flags_need_sensor_noise(capsys, tmp_path, no_trials):
-    for flag, value in (("--sensor", "harsh"), ("--policy", "oracle"), ("--checkpoint-dir", str(tmp_path))):
+    for flag, value in (("--sensor", "harsh"), ("--policy", "oracle"), ("--checkpoint-dir", str(tmp_path)),
+                        ("--policy-opt", "a=b"), ("--outline-refinement", "off")):
         assert sweep_main(["--task", "cup", "--pose-noise", "0", flag, value, "--trials", "1", "--out", str(tmp_path / "o")]) == 2
         assert f"{flag}: only with --sensor-noise" in capsys.readouterr().err
 
@@ -105,38 +109,67 @@ def _record(k, seed, failure=None, est=1.0):
                              2.0, 1.0, est, 0.5, 2 * est, 1.0)
 
 
+def _identity(cfg, task="cup", model="a" * 64):
+    from simassembly.eval.spec import run_identity
+
+    t = get_task(task)
+    return run_identity(sensor_lib.base_spec(cfg, t), t, model, vary=sensor_lib.STORE_AXES_SPEC)
+
+
 def test_store_is_keyed_by_the_policy_fingerprint_and_the_sensor(tmp_path):
-    task = get_task("cup")
     cfg = _cfg(tmp_path)
-    key = store_key(task, cfg, "a" * 64)
-    records = [_record(0.0, 0), _record(1.0, 0, "lid_not_seated"), _record(1.0, 1, "policy_error")]
-    save_store(tmp_path / "cup.json", key, records)
-    assert load_store(tmp_path / "cup.json", key) == records[:2]  # a policy error runs again
-    with pytest.raises(ConfigError, match="policy_fingerprint.*'aaaa.*'bbbb.*--fresh"):  # another checkpoint
-        load_store(tmp_path / "cup.json", store_key(task, cfg, "b" * 64))
-    with pytest.raises(ConfigError, match="sensor: 'realistic' in the file, 'harsh' now"):
-        load_store(tmp_path / "cup.json", store_key(task, _cfg(tmp_path, sensor="harsh"), "a" * 64))
-    assert store_key(task, cfg, "a" * 64)["sensor_sha256"] != store_key(task, _cfg(tmp_path, sensor="kinect_v1"), "a" * 64)["sensor_sha256"]
+    key = _identity(cfg)
+    assert key["policy_fingerprint"] == "a" * 64 and key["sensor"] == "realistic" and "sensor_noise_scale" not in key
+    assert _identity(cfg, model="b" * 64) != key  # another checkpoint
+    assert _identity(_cfg(tmp_path, sensor="harsh"))["sensor"] == "harsh"
+    assert key["sensor_sha256"] != _identity(_cfg(tmp_path, sensor="kinect_v1"))["sensor_sha256"]
     # the checkpoint's path does not key the store (its bytes do, through the fingerprint): a copy elsewhere is the same model
-    assert store_key(task, _cfg(tmp_path, checkpoint_dir=tmp_path), "a" * 64) == key
-    assert store_key(task, _cfg(tmp_path, policy_options=(("threads", "2"),)), "a" * 64) != key
+    assert _identity(_cfg(tmp_path, checkpoint_dir=tmp_path)) == key
+    assert _identity(_cfg(tmp_path, policy_options=(("threads", "2"),))) != key
 
 
-def test_a_tolerance_store_is_not_taken_for_a_sensor_store(tmp_path):
-    from simassembly.eval.sweep import TrialRecord
-    from simassembly.eval.sweep import save_store as save_tolerance
+def test_a_store_of_another_sensor_or_a_tolerance_store_is_refused(tmp_path, fake_trials):
+    from simassembly.eval import sweep as tolerance
 
-    task = get_task("cup")
-    save_tolerance(tmp_path / "cup.json", task, [TrialRecord(0, 0, 0, 100, True, None, "assembled", 0, 1, 1)])
-    with pytest.raises(ConfigError, match="another sweep.*policy: 'noisy-oracle' in the file"):
-        load_store(tmp_path / "cup.json", store_key(task, _cfg(tmp_path), "a" * 64))
+    cfg = _cfg(tmp_path, policy="oracle")
+    states = prepare(cfg)
+    sensor_lib.run_sensor_sweep(cfg, states)
+    close(states)
+    with pytest.raises(ConfigError, match="sensor: 'realistic' in the file, 'harsh' now.*--fresh"):
+        prepare(_cfg(tmp_path, policy="oracle", sensor="harsh"), lock=False)
+    tol = tolerance.SweepConfig(tasks=("cup",), translation_mm=(0.0,), trials=1, out=tmp_path / "tol")
+    states = tolerance.prepare(tol)
+    tolerance.run_sweep(tol, states)
+    close(states)
+    with pytest.raises(ConfigError, match="another run.*policy: 'noisy-oracle' in the file"):
+        prepare(_cfg(tmp_path / "tol"), lock=False)
 
 
 def test_prepare_keys_by_the_built_policy(tmp_path):
-    states = prepare(_cfg(tmp_path, policy="oracle"))
-    s = states["cup"]
-    assert s.uses_ground_truth and s.key["policy_fingerprint"] is None and s.key["policy"] == "oracle"
-    assert s.key["task_file_sha256"] == get_task("cup").sha256 and s.records == []
+    s = prepare(_cfg(tmp_path, policy="oracle"), lock=False)["cup"]
+    assert s.uses_ground_truth and s.identity["policy_fingerprint"] is None and s.identity["policy"] == "oracle"
+    assert s.identity["task_file_sha256"] == get_task("cup").sha256 and s.records == []
+
+
+def test_the_committed_schema_1_stores_of_today_migrate_and_the_older_ones_are_refused(tmp_path):
+    """results/sensor_noise/current holds today's pipeline: read through the migration it runs no trial; the older
+    folders (another perception version, checkpoint or preset) are refused, naming what differs."""
+    import shutil
+    from pathlib import Path
+
+    committed = Path(__file__).resolve().parents[1] / "results" / "sensor_noise"
+    for name in ("current", "refined"):
+        shutil.copytree(committed / name, tmp_path / name)
+    args = ["--task", "cup,flower,bread,plug", "--sensor-noise", "0,0.5,1,2", "--sensor", "realistic", "--policy", "twobytwo",
+            "--trials", "10"]
+    cfg, _ = parse_args([*args, "--out", str(tmp_path / "current")])
+    states = prepare(cfg, lock=False)
+    assert {n: len(s.store) for n, s in states.items()} == {t: 40 for t in cfg.tasks}
+    assert sensor_lib.missing_trials(cfg, states) == 0
+    assert states["plug"].identity["outline_refinement"] is True
+    old, _ = parse_args([*args, "--out", str(tmp_path / "refined")])
+    with pytest.raises(ConfigError, match="'perception': 'v2'"):
+        prepare(old, lock=False)
 
 
 def test_record_json_round_trip_and_malformed_records(tmp_path):
@@ -171,9 +204,10 @@ def test_half_success_scale_texts():
 
 def _fake_result(job):
     """A trial whose outcome depends on the sensor it was handed: any noise fails odd seeds (cheap, no physics)."""
-    ok = job.sensor.is_ideal or job.seed % 2 == 0
-    est = 0.0 if job.sensor.is_ideal else 1000 * job.sensor.extrinsic_translation_m  # [mm]
-    return TrialResult(task=job.task.name, policy=job.policy, seed=job.seed, shape_seed=100 + job.seed, success=ok,
+    sensor = job.spec.sensor_model()
+    ok = sensor.is_ideal or job.seed % 2 == 0
+    est = 0.0 if sensor.is_ideal else 1000 * sensor.extrinsic_translation_m  # [mm]
+    return TrialResult(task=job.task.name, policy=job.spec.policy, seed=job.seed, shape_seed=100 + job.seed, success=ok,
                        failure=None if ok else "lid_not_seated", detail="", t_err_mm=1.0, r_err_deg=1.0,
                        pred_err_a_mm=est, pred_err_a_deg=0.0, pred_err_b_mm=est, pred_err_b_deg=0.0,
                        stage="assembled" if ok else "released")
@@ -183,22 +217,28 @@ def _fake_result(job):
 def fake_trials(monkeypatch):
     ran = []
 
-    def fake(jobs, workers, on_result, pool=None):
-        for job in jobs:
-            ran.append(job)
-            on_result(job, _fake_result(job))
+    def fake(job, policies, on_tick=None):
+        ran.append(job)
+        return _fake_result(job)
 
-    monkeypatch.setattr(sensor_lib, "execute_jobs", fake)
+    monkeypatch.setattr(runner, "run_job", fake)
     return ran
+
+
+def _sweep(cfg):
+    states = prepare(cfg)
+    try:
+        return sensor_lib.run_sensor_sweep(cfg, states)
+    finally:
+        close(states)
 
 
 def test_fake_sweep_writes_rows_summary_and_resumes(tmp_path, fake_trials, monkeypatch):
     out = tmp_path / "curves"
     cfg = _cfg(out, policy="oracle", scales=(0.0, 0.5, 2.0), trials=4)
-    states = prepare(cfg)
-    run_sensor_sweep(cfg, states)
+    assert _sweep(cfg) == 12
     # every job carries the scaled preset: K = 0 the ideal render, K = 2 twice the calibration error
-    models = {(j.seed, j.sensor.extrinsic_translation_m) for j in fake_trials}
+    models = {(j.seed, j.spec.sensor_model().extrinsic_translation_m) for j in fake_trials}
     assert {m for _, m in models} == {0.0, 0.5 * 0.002, 2 * 0.002} and len(fake_trials) == 12
     with open(out / "cup.csv", newline="") as f:
         rows = list(csv.DictReader(f))
@@ -212,31 +252,33 @@ def test_fake_sweep_writes_rows_summary_and_resumes(tmp_path, fake_trials, monke
     assert f"| cup | 2 | 2/4 | {100 * lo:.0f}-{100 * hi:.0f}% | lid_not_seated 2 |" in summary
     assert "never reads the camera clouds" in summary  # the oracle's curve is flat by construction
     assert (out / "cup.png").stat().st_size > 5_000
-    assert sorted(p.name for p in out.iterdir()) == ["cup.csv", "cup.json", "cup.png", "summary.md"]
+    assert sorted(p.name for p in out.iterdir()) == ["cup.csv", "cup.json", "cup.png", "summary.md"]  # lock released
 
     monkeypatch.setattr(sensor_lib, "plot_task", lambda *a: None)  # plotted above; the rest is about the store
     fake_trials.clear()
-    run_sensor_sweep(cfg, prepare(cfg))  # the same sweep again: nothing to run
-    assert fake_trials == []
+    assert _sweep(cfg) == 0 and fake_trials == []  # the same sweep again: nothing to run
     bigger = _cfg(out, policy="oracle", scales=(0.0, 0.5, 2.0, 1.0), trials=5)
-    run_sensor_sweep(bigger, prepare(bigger))  # a new level and a new seed: only what is missing
-    assert sorted((j.seed, j.sensor == get_sensor("realistic", 1.0)) for j in fake_trials) == \
+    _sweep(bigger)  # a new level and a new seed: only what is missing
+    assert sorted((j.seed, j.spec.sensor_model() == get_sensor("realistic", 1.0)) for j in fake_trials) == \
         [(0, True), (1, True), (2, True), (3, True), (4, False), (4, False), (4, False), (4, True)]
 
 
 def test_an_interrupted_sweep_keeps_its_finished_trials(tmp_path, monkeypatch):
-    def two_then_interrupt(jobs, workers, on_result, pool=None):
-        for i, job in enumerate(jobs):
-            if i == 2:
-                raise KeyboardInterrupt
-            on_result(job, _fake_result(job))
+    ran = []
 
-    monkeypatch.setattr(sensor_lib, "execute_jobs", two_then_interrupt)
+    def two_then_interrupt(job, policies, on_tick=None):
+        ran.append(job)
+        if len(ran) > 2:
+            raise KeyboardInterrupt
+        return _fake_result(job)
+
+    monkeypatch.setattr(runner, "run_job", two_then_interrupt)
     cfg = _cfg(tmp_path, policy="oracle")
     with pytest.raises(KeyboardInterrupt):
-        run_sensor_sweep(cfg, prepare(cfg))
-    assert [(r.scale, r.seed) for r in prepare(cfg)["cup"].records] == [(0.0, 0), (0.0, 1)]
-    assert task_rows(cfg, "cup", prepare(cfg)["cup"].records)[0].n == 2
+        _sweep(cfg)
+    records = prepare(cfg, lock=False)["cup"].records
+    assert [(r.scale, r.seed) for r in records] == [(0.0, 0), (0.0, 1)]
+    assert task_rows(cfg, "cup", records)[0].n == 2
 
 
 # ------------------------------------------------------------------------------------------- end to end
@@ -251,7 +293,7 @@ def test_tiny_learned_sweep_writes_its_rows_and_resumes_without_new_trials(tmp_p
     assert [(r["scale"], r["n"]) for r in rows] == [("0", "2"), ("1", "2")]
     assert all(0 <= int(r["successes"]) <= 2 and r["est_err_a_mm_median"] for r in rows)
     store = json.loads((out / "cup.json").read_text())
-    assert len(store["key"]["policy_fingerprint"]) == 64 and store["key"]["sensor"] == "realistic"
+    assert len(store["identity"]["policy_fingerprint"]) == 64 and store["identity"]["sensor"] == "realistic"
     assert sorted((t["scale"], t["seed"]) for t in store["trials"]) == [(0, 0), (0, 1), (1, 0), (1, 1)]
     assert all(t["failure"] not in ("internal_error", "policy_error") for t in store["trials"])
     # the ideal render's estimate differs from the noisy one's: the sensor reached the policy
@@ -260,30 +302,32 @@ def test_tiny_learned_sweep_writes_its_rows_and_resumes_without_new_trials(tmp_p
     assert "| cup |" in (out / "summary.md").read_text() and "cup: K=0" in capsys.readouterr().out
 
     ran = []
-
-    def counting(jobs, workers, on_result, pool=None):
-        ran.extend(jobs)
-
-    monkeypatch.setattr(sensor_lib, "execute_jobs", counting)
+    monkeypatch.setattr(runner, "run_job", lambda job, *a, **k: ran.append(job))
     before = (out / "cup.json").read_text()
     assert sweep_main(args) == 0
     assert ran == [] and (out / "cup.json").read_text() == before
 
 
 def test_a_plug_store_from_before_the_outline_refinement_runs_again_and_the_summary_says_it_acts(tmp_path):
-    """The refinement changes what the planner does with the plug's estimates, not the cup's: only the plug's key
-    records it (an older plug store is refused without --fresh; the cup's stays valid), and the summary names it."""
-    from simassembly.eval.sensor_sweep import TaskState, summary_markdown
+    """The refinement changes what the planner does with the plug's estimates, not the cup's: only the plug's identity
+    records it (a schema-1 plug store from before it is refused without --fresh; the cup's stays valid), and the
+    summary names it."""
+    from simassembly.eval.sensor_sweep import summary_markdown
 
-    plug, cup = get_task("plug"), get_task("cup")
-    cfg = _cfg(tmp_path, tasks=("plug", "cup"))
-    key = store_key(plug, cfg, "a" * 64)
-    assert key["outline_refinement"] == 1 and "outline_refinement" not in store_key(cup, cfg, "a" * 64)
-    old = {k: v for k, v in key.items() if k != "outline_refinement"}
-    save_store(tmp_path / "plug.json", old, [_record(1.0, 0)])
-    with pytest.raises(ConfigError, match="outline_refinement.*--fresh"):
-        load_store(tmp_path / "plug.json", key)
-    states = {"plug": TaskState(plug, tmp_path / "plug.json", key, False, []),
-              "cup": TaskState(cup, tmp_path / "cup.json", store_key(cup, cfg, "a" * 64), False, [])}
+    cfg = _cfg(tmp_path, tasks=("plug", "cup"), policy="oracle")
+    plug, cup = _identity(cfg, "plug", None), _identity(cfg, "cup", None)
+    assert plug["outline_refinement"] is True and plug["versions"]["refinement"] == 1 and "outline_refinement" not in cup
+    old_key = {"version": 1, "sweep": "sensor_noise", "task": "plug", "task_file_sha256": plug["task_file_sha256"],
+               "policy": "oracle", "policy_options": [], "policy_fingerprint": None, "sensor": "realistic",
+               "sensor_sha256": plug["sensor_sha256"], "perception_version": 3, "split": "test"}
+    trial = _record(1.0, 0).to_json()
+    (tmp_path / "plug.json").write_text(json.dumps({"key": old_key, "trials": [trial]}))
+    (tmp_path / "cup.json").write_text(json.dumps({"key": {**old_key, "task": "cup", "task_file_sha256": cup["task_file_sha256"]},
+                                                   "trials": [trial]}))
+    with pytest.raises(ConfigError, match="outline_refinement: False in the file, True now.*--fresh"):
+        prepare(cfg, lock=False)
+    (tmp_path / "plug.json").write_text(json.dumps({"key": {**old_key, "outline_refinement": 1}, "trials": [trial]}))
+    states = prepare(cfg, lock=False)
+    assert [len(s.store) for s in states.values()] == [1, 1]
     text = summary_markdown(cfg, {n: ([], s) for n, s in states.items()})
     assert "outline refinement" in text and "acts on plug:" in text

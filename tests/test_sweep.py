@@ -4,6 +4,7 @@ error modes, and (slow) a tiny sweep whose large error fails where no error succ
 import csv
 import json
 import math
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -12,6 +13,7 @@ from scipy.stats import beta
 
 import simassembly.eval.sweep as sweep_lib
 from simassembly.errors import ConfigError
+from simassembly.eval import runner
 from simassembly.eval.metrics import success_interval
 from simassembly.eval.sweep import (
     Condition,
@@ -19,27 +21,29 @@ from simassembly.eval.sweep import (
     TrialRecord,
     fifty_percent_point,
     level_row,
-    load_store,
     parse_levels,
     placement_error,
-    save_store,
+    prepare,
     task_rows,
     write_csv,
 )
+from simassembly.eval.trial import TrialResult
 from simassembly.geometry import Symmetry, axis_angle_to_matrix, invert_pose, make_pose, relative_pose_error
 from simassembly.policies import make_policy
 from simassembly.policies.base import GroundTruth
 from simassembly.sweep import main as sweep_main
-from simassembly.tasks import get_task
+
+COMMITTED = Path(__file__).resolve().parents[1] / "results"
 
 
 @pytest.fixture
 def no_trials(monkeypatch):
     """Any trial the sweep starts fails the test: bad input must exit before the first one."""
-    def refuse(**kwargs):
+    def refuse(*args, **kwargs):
         raise AssertionError("a trial was started")
 
-    monkeypatch.setattr(sweep_lib, "execute_jobs", refuse)
+    monkeypatch.setattr(runner, "run_job", refuse)
+    monkeypatch.setattr(sweep_lib, "open_pool", refuse)
 
 
 # ------------------------------------------------------------------------------------------- flags
@@ -51,7 +55,7 @@ def no_trials(monkeypatch):
     (["--task", "cup", "--pose-noise", "2,2"], ["--pose-noise", "given twice"]),
     (["--task", "cup"], ["--pose-noise", "--rotation-noise"]),
     (["--pose-noise", "0,5"], ["--task", "cup", "plug"]),
-    (["--task", "cup", "--task", "cup", "--pose-noise", "0"], ["cup", "twice"]),
+    (["--task", "cup", "--pose-noise", "0", "--policy", "oracle"], ["--policy: only with --sensor-noise"]),
     (["--task", "cup", "--pose-noise", "0", "--workers", "0"], ["--workers", "0"]),
 ])
 def test_bad_flags_exit_2_naming_the_value_before_any_trial(args, named, capsys, tmp_path, no_trials):
@@ -155,21 +159,113 @@ def test_csv_rows_counts_intervals_and_failure_columns(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["cup.csv"]  # no temp file left behind
 
 
-def test_store_round_trip_and_refuses_another_sweeps_trials(tmp_path):
-    task = get_task("cup")
+def test_a_task_named_twice_is_run_once():
+    from simassembly.sweep import parse_args
+
+    cfg, _ = parse_args(["--task", "cup,plug", "--task", "cup", "--pose-noise", "0", "--trials", "1"])
+    assert cfg.tasks == ("cup", "plug")
+
+
+def _fake_result(job):
+    """A trial that fails any pose error of 10 mm or more (cheap, no physics)."""
+    mm = float(dict(job.spec.policy_options)["pose_noise"].split(",")[0])
+    ok = mm < 10
+    return TrialResult(task=job.task.name, policy=job.spec.policy, seed=job.seed, shape_seed=100 + job.seed, success=ok,
+                       failure=None if ok else "lid_not_seated", detail="", t_err_mm=mm, r_err_deg=1.0, pred_err_b_deg=0.5,
+                       stage="assembled" if ok else "released")
+
+
+@pytest.fixture
+def fake_trials(monkeypatch):
+    ran = []
+
+    def fake(job, policies, on_tick=None):
+        ran.append(job)
+        return _fake_result(job)
+
+    monkeypatch.setattr(runner, "run_job", fake)
+    monkeypatch.setattr(sweep_lib, "plot_task", lambda *a: None)  # the plot is the slow test's
+    return ran
+
+
+def test_fake_sweep_stores_every_trial_and_resumes(tmp_path, fake_trials):
+    cfg = SweepConfig(tasks=("cup",), translation_mm=(0.0, 10.0), trials=2, out=tmp_path)
+    states = prepare(cfg)
+    try:
+        assert sweep_lib.run_sweep(cfg, states) == 4
+    finally:
+        sweep_lib.close(states)
+    assert {(j.spec.sensor, dict(j.spec.policy_options)["noise_on"]) for j in fake_trials} == {("ideal", "b")}
+    store = json.loads((tmp_path / "cup.json").read_text())
+    assert store["schema"] == "simassembly.trials" and store["axes"] == ["mm", "deg"]
+    assert store["identity"]["policy"] == "noisy-oracle" and store["identity"]["sensor"] == "ideal"
+    assert sorted((t["mm"], t["seed"]) for t in store["trials"]) == [(0, 0), (0, 1), (10, 0), (10, 1)]
+    with open(tmp_path / "cup.csv", newline="") as f:
+        assert [(r["level"], r["successes"]) for r in csv.DictReader(f)] == [("0", "2"), ("10", "0")]
+    fake_trials.clear()
+    bigger = SweepConfig(tasks=("cup",), translation_mm=(0.0, 10.0), trials=3, out=tmp_path)
+    states = prepare(bigger)
+    try:
+        assert sweep_lib.run_sweep(bigger, states) == 2  # only seed 2 at each level
+    finally:
+        sweep_lib.close(states)
+    assert sorted((j.seed, dict(j.spec.policy_options)["pose_noise"]) for j in fake_trials) == [(2, "0,0"), (2, "10,0")]
+
+
+def test_store_drops_policy_errors_and_refuses_another_sweeps_trials(tmp_path, fake_trials):
+    cfg = SweepConfig(tasks=("cup",), translation_mm=(0.0,), trials=2, out=tmp_path)
+    states = prepare(cfg)
+    sweep_lib.run_sweep(cfg, states)
+    sweep_lib.close(states)
     path = tmp_path / "cup.json"
-    records = [_record(0, 0, 0), _record(5, 0, 1, "lid_not_seated"), _record(0, 2, 0, "policy_error")]
-    save_store(path, task, records)
-    assert json.loads(path.read_text())["key"]["noise_on"] == "b"
-    assert load_store(path, task) == records[:2]  # a policy_error is not kept: it runs again
     raw = json.loads(path.read_text())
-    raw["key"]["task_file_sha256"] = "0" * 64
+    raw["trials"][1].update(success=False, failure="policy_error", stage="none")
+    path.write_text(json.dumps(raw))
+    assert [r.seed for r in prepare(cfg, lock=False)["cup"].records] == [0]  # a policy_error is not kept: it runs again
+    raw["identity"]["task_file_sha256"] = "0" * 64
     path.write_text(json.dumps(raw))
     with pytest.raises(ConfigError, match="task_file_sha256.*--fresh"):
-        load_store(path, task)
+        prepare(cfg, lock=False)
+    assert prepare(cfg, fresh=True, lock=False)["cup"].records == []
     path.write_text("[1, 2]")
-    with pytest.raises(ConfigError, match="not a sweep's trial file"):
-        load_store(path, task)
+    with pytest.raises(ConfigError, match="not a simassembly trial store"):
+        prepare(cfg, lock=False)
+
+
+def test_a_second_sweep_on_the_same_store_is_refused(tmp_path):
+    cfg = SweepConfig(tasks=("cup",), translation_mm=(0.0,), trials=1, out=tmp_path)
+    states = prepare(cfg)
+    try:
+        with pytest.raises(ConfigError, match="another run"):
+            prepare(cfg)
+    finally:
+        sweep_lib.close(states)
+
+
+def test_the_committed_schema_1_stores_migrate_and_rerun_nothing(tmp_path):
+    """results/tolerance/*.json were written before the trial store: read through the migration they are today's
+    identity, so the documented command runs no trial."""
+    import shutil
+
+    from simassembly.sweep import parse_args
+
+    shutil.copytree(COMMITTED / "tolerance", tmp_path / "tolerance")
+    cmd = (f"--task cup --task flower --task bread --task plug --pose-noise 0,2,5,7,10,15,20,30,40 --rotation-noise "
+           f"2,5,7,10,15,20,30,45 --trials 20 --seed 0 --out {tmp_path / 'tolerance'}")
+    cfg, _ = parse_args(cmd.split())
+    assert "key" in json.loads((tmp_path / "tolerance" / "cup.json").read_text())  # schema 1
+    states = prepare(cfg, lock=False)
+    assert {n: len(s.store) for n, s in states.items()} == {t: 17 * 20 for t in cfg.tasks}
+    assert sweep_lib.missing_trials(cfg, states) == 0
+    assert [r.n for r in task_rows(cfg, "cup", states["cup"].records)] == [20] * 18  # 9 + 9 levels, level 0 on both
+
+
+def test_a_schema_1_store_of_another_task_file_is_refused(tmp_path):
+    raw = json.loads((COMMITTED / "tolerance" / "cup.json").read_text())
+    raw["key"]["task_file_sha256"] = "0" * 64
+    (tmp_path / "cup.json").write_text(json.dumps(raw))
+    with pytest.raises(ConfigError, match="task_file_sha256.*--fresh"):
+        prepare(SweepConfig(tasks=("cup",), translation_mm=(0.0,), trials=1, out=tmp_path), lock=False)
 
 
 # ------------------------------------------------------------------------------------------- the errors
@@ -264,13 +360,12 @@ def test_tiny_sweep_large_error_fails_where_none_succeeds(tmp_path, monkeypatch,
     assert "cup: 50% point translation" in capsys.readouterr().out
 
     ran = []
-    real = sweep_lib.execute_jobs
+    real = runner.run_job
 
-    def counting(jobs, workers, on_result, pool=None):
-        jobs = list(jobs)
-        ran.extend(jobs)
-        return real(jobs=jobs, workers=workers, on_result=on_result, pool=pool)
+    def counting(job, policies, on_tick=None):
+        ran.append(job)
+        return real(job, policies, on_tick)
 
-    monkeypatch.setattr(sweep_lib, "execute_jobs", counting)
+    monkeypatch.setattr(runner, "run_job", counting)
     assert sweep_main([*args[:5], "3", *args[6:]]) == 0  # one more seed: only seed 2 at each level runs
-    assert sorted((j.seed, dict(j.policy_options)["pose_noise"]) for j in ran) == [(2, "0,0"), (2, "80,0")]
+    assert sorted((j.seed, dict(j.spec.policy_options)["pose_noise"]) for j in ran) == [(2, "0,0"), (2, "80,0")]

@@ -28,14 +28,13 @@ Files in the output folder, each replaced atomically whenever it changes:
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 import json
 import math
 from collections import Counter
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import closing
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from contextlib import closing, nullcontext
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -43,27 +42,22 @@ import numpy as np
 from ..errors import ConfigError, UnknownNameError
 from ..policies import LEARNED_NAMES, PolicyOptions, check_policy_spec, make_policy, options_tuple, policy_choices
 from ..provenance import git_commit
-from ..sim.sensor import PERCEPTION_VERSION, get_sensor, noisy_sensor_names, sensor_names
+from ..sim.sensor import DEFAULT_SENSOR, get_sensor, noisy_sensor_names, sensor_names
 from ..tasks import TaskSpec, get_task
-from ..tasks.outline import outline_store_key
 from .backends import check_backend, open_pool
+from .batch import Batch, Cell, run_batches
 from .metrics import success_interval
 from .results import INFRASTRUCTURE_FAILURES, replace_atomically
-from .runner import TrialJob, execute_jobs
-from .sweep import (
-    CONFIDENCE,
-    check_tasks,
-    check_trials_and_seed,
-    fifty_percent_point,
-    read_trial_store,
-    write_trial_store,
-)
+from .runner import TrialPool
+from .spec import RunSpec, run_identity
+from .store import TrialStore
+from .sweep import CONFIDENCE, check_tasks, check_trials_and_seed, close, fifty_percent_point, open_sweep_store
 from .trial import TrialResult
 
-DEFAULT_SENSOR = "realistic"
 DEFAULT_POLICY = "twobytwo"
 DEFAULT_OUT = Path("results/sensor_noise")
-STORE_VERSION = 1
+STORE_AXES = ("scale",)  # what each stored record carries beside its seed: its level K
+STORE_AXES_SPEC = ("sensor_noise_scale",)  # the spec field the levels vary: not in the identity, the records carry it
 REFUSED_POLICIES = {"noisy-oracle": "its error is a pose error, not the sensor's: use --pose-noise / --rotation-noise "
                                     "for that (the tolerance curve)"}
 SCALE_UNIT = "x the preset's noise"
@@ -84,6 +78,7 @@ class SensorSweepConfig:
     policy_options: PolicyOptions = ()
     checkpoint_dir: Path | None = None
     sensor: str = DEFAULT_SENSOR
+    outline_refinement: bool = True  # the planner's outline refinement (eval/spec.py, --outline-refinement)
     trials: int = 10
     seed: int = 0
     workers: int | None = 1  # None: the backend's default (Ray: every CPU of the cluster)
@@ -120,6 +115,8 @@ class SensorSweepConfig:
                 raise ConfigError("--checkpoint-dir and --policy-opt checkpoint=...: give one")
             if not Path(self.checkpoint_dir).is_dir():
                 raise ConfigError(f"--checkpoint-dir {self.checkpoint_dir}: is not a folder (expected <dir>/<task>.pt)")
+        if not isinstance(self.outline_refinement, bool):
+            raise ConfigError(f"--outline-refinement {self.outline_refinement!r}: expected on or off")
         check_trials_and_seed(self.trials, self.seed)
         check_backend(self.backend, self.workers, self.address)
 
@@ -145,25 +142,46 @@ class SensorSweepConfig:
                  f"--policy {self.policy}", *(f"--policy-opt {k}={v}" for k, v in self.policy_options)]
         if self.checkpoint_dir is not None:
             parts.append(f"--checkpoint-dir {self.checkpoint_dir}")
+        if not self.outline_refinement:
+            parts.append("--outline-refinement off")
         parts += [f"--trials {self.trials}", f"--seed {self.seed}", f"--out {self.out}"]
         return " ".join(parts)
 
 
-def sensor_digest(name: str) -> str:
-    """SHA-256 of the preset's parameters (at K = 1): an edited preset is another sensor."""
-    return hashlib.sha256(json.dumps(asdict(get_sensor(name)), sort_keys=True).encode()).hexdigest()
+def base_spec(cfg: SensorSweepConfig, task: TaskSpec) -> RunSpec:
+    """The run spec every level shares: the policy under test with its options for ``task`` and the preset as
+    specified (K = 1); each level's cell sets its own scale."""
+    return RunSpec(task=task.name, policy=cfg.policy, policy_options=cfg.options_for(task.name), sensor=cfg.sensor,
+                   sensor_noise_scale=1.0, outline_refinement=cfg.outline_refinement, split="test", seed=cfg.seed, trials=cfg.trials)
 
 
-def store_key(task: TaskSpec, cfg: SensorSweepConfig, fingerprint: str | None) -> dict:
-    """What stored trials must match to be reused: the task file as read, the policy (spec, options other than
-    the checkpoint's path, and the model's fingerprint, which identifies the checkpoint by its bytes), the
-    sensor preset (its name and parameters), the perception pipeline's version (``sim/sensor.py``) and, where it
-    acts, the outline refinement's (``tasks/outline.py``)."""
-    opts = [[k, v] for k, v in cfg.options_for(task.name) if k != "checkpoint"]
-    return {"version": STORE_VERSION, "sweep": "sensor_noise", "task": task.name, "task_file_sha256": task.sha256,
-            "policy": cfg.policy, "policy_options": opts, "policy_fingerprint": fingerprint, "sensor": cfg.sensor,
-            "sensor_sha256": sensor_digest(cfg.sensor), "perception_version": PERCEPTION_VERSION, "split": "test",
-            **outline_store_key(task)}
+def sweep_cells(cfg: SensorSweepConfig) -> list[Cell]:
+    """One cell per level: the record carries K, the spec scales the preset's noise by it."""
+    return [Cell(record={"scale": k}, spec={"sensor_noise_scale": k}) for k in cfg.levels]
+
+
+def migrate_v1(identity: Mapping[str, object]) -> Callable[[dict], dict]:
+    """How a store of schema 1 (``{"key": {version, sweep, task, task_file_sha256, policy, policy_options,
+    policy_fingerprint, sensor, sensor_sha256, perception_version, split, outline_refinement}, "trials"}``) reads as
+    today's store of ``identity``. What the key recorded is compared as recorded; what it did not record is what
+    that code did: no ``perception_version`` is version 1 (keys from before it), no ``outline_refinement`` where the
+    refinement acts is off (keys from before it); the planner and control versions are today's (never recorded)."""
+
+    def migrate(raw: dict) -> dict:
+        key = raw.get("key")
+        if not isinstance(key, dict) or key.get("version") != 1:
+            raise ConfigError(f"a sweep store of an earlier layout without a version-1 'key' ({key!r}); pass --fresh")
+        old = json.loads(json.dumps(identity))
+        for k in ("task", "task_file_sha256", "policy", "policy_options", "policy_fingerprint", "sensor", "sensor_sha256", "split"):
+            old[k] = key.get(k)
+        old["versions"]["perception"] = f"v{key.get('perception_version', 1)}"
+        if "outline_refinement" in identity:
+            version = key.get("outline_refinement")
+            old["outline_refinement"] = version is not None
+            old["versions"]["refinement"] = version
+        return {"identity": old, "axes": list(STORE_AXES), "trials": raw["trials"]}
+
+    return migrate
 
 
 # ------------------------------------------------------------------------------------------- trials
@@ -218,19 +236,12 @@ class SensorTrialRecord:
                                  stage=d["stage"], **nums)
 
 
-def load_store(path: Path, key: dict) -> list[SensorTrialRecord]:
-    """The finished trials in ``path`` whose key is ``key`` (none if absent); policy errors are left out: they run again."""
-    records = [SensorTrialRecord.from_json(t, f"{path}: trials[{i}]") for i, t in enumerate(read_trial_store(path, key))]
-    seen: set[tuple[float, int]] = set()
-    for i, r in enumerate(records):
-        if (r.scale, r.seed) in seen:
-            raise ConfigError(f"{path}: trials[{i}]: seed {r.seed} at K = {r.scale:g} appears twice")
-        seen.add((r.scale, r.seed))
-    return [r for r in records if r.failure not in INFRASTRUCTURE_FAILURES]
+def _decode(t: object, where: str) -> dict:
+    return SensorTrialRecord.from_json(t, where).to_json()
 
 
-def save_store(path: Path, key: dict, records: Sequence[SensorTrialRecord]) -> None:
-    write_trial_store(path, key, (r.to_json() for r in sorted(records, key=lambda r: (r.scale, r.seed))))
+def _encode(cell: Cell, r: TrialResult) -> dict:
+    return SensorTrialRecord.from_result(float(cell.record["scale"]), r).to_json()
 
 
 # ------------------------------------------------------------------------------------------- aggregation
@@ -321,81 +332,75 @@ def write_csv(path: Path, sensor: str, rows: Sequence[ScaleRow]) -> None:
 # ------------------------------------------------------------------------------------------- the sweep
 @dataclass
 class TaskState:
-    """One task's sweep in progress: its store's key (with the policy's fingerprint) and the trials so far."""
+    """One task's sweep in progress: the task as read, its store (keyed by the run identity, with the policy's
+    fingerprint) and whether the policy is handed the true poses."""
 
     spec: TaskSpec
-    store: Path
-    key: dict
+    store: TrialStore
     uses_ground_truth: bool
-    records: list[SensorTrialRecord] = field(default_factory=list)
+
+    @property
+    def records(self) -> list[SensorTrialRecord]:
+        return [SensorTrialRecord.from_json(r, str(self.store.path)) for r in self.store.records]
+
+    @property
+    def identity(self) -> dict:
+        return self.store.identity
 
 
-def prepare(cfg: SensorSweepConfig, fresh: bool = False) -> dict[str, TaskState]:
+def prepare(cfg: SensorSweepConfig, fresh: bool = False, lock: bool = True) -> dict[str, TaskState]:
     """Each task read and its policy built once (a missing checkpoint, a bad task file or an unreachable server
-    is an error here, before any trial) for the fingerprint that keys the store; the trials the store in
-    ``cfg.out`` already holds (none with ``fresh``: they are discarded at the first new trial)."""
-    states = {}
-    for name in cfg.tasks:
-        spec = get_task(name)
-        policy = make_policy(cfg.policy, task=name, options=cfg.options_for(name))
-        try:
-            fingerprint, oracle = policy.fingerprint, policy.uses_ground_truth
-        finally:
-            policy.close()
-        store = cfg.out / f"{name}.json"
-        key = store_key(spec, cfg, fingerprint)
-        states[name] = TaskState(spec, store, key, oracle, [] if fresh else load_store(store, key))
+    is an error here, before any trial) for the fingerprint in the store's identity; the trials the store in
+    ``cfg.out`` already holds (none with ``fresh``: they are discarded at the first new trial); a store of another
+    identity is refused. ``lock``: each store is locked until ``eval/sweep.close``."""
+    states: dict[str, TaskState] = {}
+    try:
+        for name in cfg.tasks:
+            task = get_task(name)
+            policy = make_policy(cfg.policy, task=name, options=cfg.options_for(name))
+            try:
+                model, oracle = policy.fingerprint, policy.uses_ground_truth
+            finally:
+                policy.close()
+            identity = run_identity(base_spec(cfg, task), task, model, vary=STORE_AXES_SPEC)
+            store = open_sweep_store(cfg.out / f"{name}.json", identity, STORE_AXES, _decode, fresh, migrate_v1(identity), lock)
+            states[name] = TaskState(task, store, oracle)
+    except BaseException:
+        close(states)
+        raise
     return states
 
 
-def jobs_to_run(cfg: SensorSweepConfig, state: TaskState) -> Iterator[tuple[TrialJob, float]]:
-    """The (job, K) of every trial the store lacks, level by level, seeds ascending."""
-    done = {(r.scale, r.seed) for r in state.records}
-    opts = cfg.options_for(state.spec.name)
-    for k in cfg.levels:
-        sensor = get_sensor(cfg.sensor, k)
-        for s in cfg.seeds:
-            if (k, s) not in done:
-                yield TrialJob(task=state.spec, policy=cfg.policy, seed=s, split="test", policy_options=opts, sensor=sensor), k
+def batches(cfg: SensorSweepConfig, states: Mapping[str, TaskState]) -> list[Batch]:
+    cells = sweep_cells(cfg)
+    return [Batch(s.spec, base_spec(cfg, s.spec), s.store, cells, encode=_encode, label=name) for name, s in states.items()]
 
 
-def missing_trials(cfg: SensorSweepConfig, states: dict[str, TaskState]) -> int:
-    return sum(1 for s in states.values() for _ in jobs_to_run(cfg, s))
+def missing_trials(cfg: SensorSweepConfig, states: Mapping[str, TaskState]) -> int:
+    return sum(1 for b in batches(cfg, states) for _ in b.pending())
 
 
-def run_sensor_sweep(cfg: SensorSweepConfig, states: dict[str, TaskState],
-                     on_progress: Callable[[str, float, SensorTrialRecord], None] | None = None) -> None:
-    """Run every missing trial of every task in one pool (``cfg.backend``, ``cfg.workers``).
-
-    Each finished trial rewrites its task's store, each finished level its CSV and plot, and ``summary.md``
-    follows; an interrupt loses at most the trials in flight.
-    """
-    owner: dict[TrialJob, tuple[str, float]] = {}
+def run_sensor_sweep(cfg: SensorSweepConfig, states: dict[str, TaskState], pool: TrialPool | None = None,
+                     progress: str | None = None) -> int:
+    """Run every missing trial of every task through the batch runner on ``pool`` (else one of ``cfg.backend``,
+    ``cfg.workers``); returns how many ran. Each finished trial rewrites its task's store, each finished level its
+    CSV and plot, and ``summary.md`` follows; an interrupt loses at most the trials in flight."""
+    todo = batches(cfg, states)
     commit = git_commit(exclude=cfg.out)  # the results folder's own files do not make the code dirty
     if commit.startswith("unknown"):  # git refuses an exclude outside the checkout (an --out elsewhere)
         commit = git_commit()
 
-    def jobs() -> Iterator[TrialJob]:
-        for name, state in states.items():
-            for job, k in jobs_to_run(cfg, state):
-                owner[job] = (name, k)
-                yield job
+    def level_done(b: Batch, cell: Cell, r: TrialResult) -> None:
+        if is_complete(float(cell.record["scale"]), states[b.label].records, cfg.seeds):
+            write_outputs(cfg, states, b.label, commit)
 
-    def record(job: TrialJob, r: TrialResult) -> None:
-        name, k = owner.pop(job)
-        state = states[name]
-        rec = SensorTrialRecord.from_result(k, r)
-        state.records = [x for x in state.records if (x.scale, x.seed) != (k, rec.seed)] + [rec]
-        save_store(state.store, state.key, state.records)
-        if is_complete(k, state.records, cfg.seeds):
-            write_outputs(cfg, states, name, commit)
-        if on_progress is not None:
-            on_progress(name, k, rec)
-
-    with closing(open_pool(cfg.backend, cfg.workers, cfg.address)) as pool:
-        execute_jobs(jobs=jobs(), workers=cfg.workers, on_result=record, pool=pool)
+    ran = 0
+    if any(True for b in todo for _ in b.pending()):
+        with closing(open_pool(cfg.backend, cfg.workers, cfg.address)) if pool is None else nullcontext(pool) as p:
+            ran = run_batches(todo, p, on_result=level_done, progress=progress)
     for name in states:
         write_outputs(cfg, states, name, commit)
+    return ran
 
 
 def write_outputs(cfg: SensorSweepConfig, states: dict[str, TaskState], name: str, commit: str = "") -> None:
@@ -411,7 +416,7 @@ def write_outputs(cfg: SensorSweepConfig, states: dict[str, TaskState], name: st
 
 # ------------------------------------------------------------------------------------------- plot and summary
 def _fingerprint_text(state: TaskState) -> str:
-    fp = state.key["policy_fingerprint"]
+    fp = state.identity["policy_fingerprint"]
     return f"fingerprint {fp[:12]}" if fp else "no fingerprint"
 
 
@@ -495,10 +500,10 @@ def summary_markdown(cfg: SensorSweepConfig, per_task: dict[str, tuple[list[Scal
     if any(s.uses_ground_truth for _, s in per_task.values()):
         notes.append(f"- `{cfg.policy}` is handed the true poses and never reads the camera clouds: its curve is flat by "
                      "construction (the pipeline's ceiling), not a measure of robustness to the sensor.")
-    if any(not s.uses_ground_truth and s.key["policy_fingerprint"] is None for _, s in per_task.values()):
+    if any(not s.uses_ground_truth and s.identity["policy_fingerprint"] is None for _, s in per_task.values()):
         notes.append(f"- `{cfg.policy}` reports no fingerprint: the store cannot tell two of its models apart; "
                      "use a fresh --out for another model.")
-    refined = [name for name, (_, s) in per_task.items() if "outline_refinement" in s.key]
+    refined = [name for name, (_, s) in per_task.items() if s.identity.get("outline_refinement")]
     if refined:
         notes.append(f"- The planner's outline refinement (docs/design.md, \"Estimate refinement\") acts on {', '.join(refined)}: "
                      "the estimate errors above are the policy's own, before it turns A.")

@@ -29,10 +29,11 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 from collections import Counter
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from contextlib import closing
+from collections.abc import Callable, Mapping, Sequence
+from contextlib import closing, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -43,10 +44,13 @@ from ..geometry import invert_pose, relative_pose_error
 from ..policies import make_policy, options_tuple
 from ..tasks import TaskSpec, get_task, known_task_names
 from .backends import check_backend, open_pool
+from .batch import Batch, Cell, run_batches
 from .metrics import aligned_truth, success_interval
 from .pose_benchmark import held_out_data
-from .results import INFRASTRUCTURE_FAILURES, replace_atomically, to_standard_json
-from .runner import TrialJob, execute_jobs
+from .results import INFRASTRUCTURE_FAILURES, replace_atomically
+from .runner import TrialPool
+from .spec import RunSpec, run_identity
+from .store import TrialStore
 from .trial import TrialResult
 
 POLICY = "noisy-oracle"
@@ -56,7 +60,7 @@ AXES = ("translation", "rotation")
 UNITS = {"translation": "mm", "rotation": "deg"}
 CONFIDENCE = 0.95
 DEFAULT_OUT = Path("results/tolerance")
-STORE_VERSION = 1
+STORE_AXES = ("mm", "deg")  # what each stored record carries beside its seed: its condition
 
 
 # ------------------------------------------------------------------------------------------- config
@@ -274,59 +278,55 @@ class TrialRecord:
                            stage=d["stage"], **nums)
 
 
-def store_key(task: TaskSpec) -> dict:
-    """What the stored trials must match to be reused: the task file as read, the policy and its error mode."""
-    return {"version": STORE_VERSION, "task": task.name, "task_file_sha256": task.sha256, "policy": POLICY,
-            "noise_on": NOISE_ON, "split": "test"}
+# ------------------------------------------------------------------------------------------- the store
+def open_sweep_store(path: Path, identity: dict, axes: Sequence[str], decode: Callable[[object, str], dict], fresh: bool,
+                     migrate_v1: Callable[[dict], dict], lock: bool = True) -> TrialStore:
+    """One task's trial store of either sweep (``eval/store.py``; another identity is refused: pass --fresh); its
+    policy errors are left out of it: they run again."""
+    store = TrialStore.open(path, identity, axes, decode=decode, fresh=fresh, migrate_v1=migrate_v1, lock=lock)
+    store.discard(lambda r: r["failure"] not in INFRASTRUCTURE_FAILURES)
+    return store
 
 
-def read_trial_store(path: Path, key: Mapping[str, object]) -> list:
-    """The raw trial entries of the store ``path`` (none if absent); a ConfigError names a file that is not a
-    store or whose key differs from ``key`` (another task file, policy, checkpoint, sensor...)."""
-    import json
-
-    if not path.exists():
-        return []
-    try:
-        raw = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"{path}: not readable JSON ({exc}); move it away or pass --fresh") from None
-    if not isinstance(raw, dict) or not isinstance(raw.get("trials"), list):
-        raise ConfigError(f"{path}: not a sweep's trial file (expected an object with 'key' and 'trials'); "
-                          "move it away or pass --fresh")
-    have = raw.get("key") if isinstance(raw.get("key"), dict) else {}
-    diff = [f"{k}: {have.get(k)!r} in the file, {v!r} now" for k, v in key.items() if have.get(k) != v]
-    diff += [f"{k}: {have[k]!r} in the file, absent now" for k in have if k not in key]
-    if diff:
-        raise ConfigError(f"{path} holds trials of another sweep ({'; '.join(diff)}); they are not comparable: "
-                          "pass --fresh to discard them, or another --out")
-    return raw["trials"]
+def base_spec(cfg: SweepConfig, task: TaskSpec) -> RunSpec:
+    """The run spec every level shares: the noisy oracle with the error on B, scanning nothing (it is handed the true
+    poses), so its sensor is the exact render, set here so that no level's outcome depends on the shared default."""
+    return RunSpec(task=task.name, policy=POLICY, policy_options=(("noise_on", NOISE_ON),), sensor="ideal", split="test",
+                   seed=cfg.seed, trials=cfg.trials)
 
 
-def write_trial_store(path: Path, key: Mapping[str, object], trials: Iterable[dict]) -> None:
-    """``{"key": key, "trials": [...]}`` with one trial a line (the store is committed: diffs stay readable),
-    replaced atomically."""
-    import json
-
-    lines = ",\n".join(json.dumps(to_standard_json(t), allow_nan=False) for t in trials)
-    text = f'{{"key": {json.dumps(to_standard_json(dict(key)))},\n"trials": [\n{lines}\n]}}\n'
-    replace_atomically(path, lambda f: f.write(text))
+def sweep_cells(cfg: SweepConfig) -> list[Cell]:
+    """One cell per error condition: the record carries the level, the spec adds the noisy oracle's pose_noise."""
+    return [Cell(record={"mm": c.mm, "deg": c.deg}, spec={"policy_options": policy_options(c)}) for c in cfg.conditions()]
 
 
-def load_store(path: Path, task: TaskSpec) -> list[TrialRecord]:
-    """The trials stored in ``path`` (none if absent); a ConfigError names a file of another task, policy or task file."""
-    raw = read_trial_store(path, store_key(task))
-    records = [TrialRecord.from_json(t, f"{path}: trials[{i}]") for i, t in enumerate(raw)]
-    seen: set[tuple[float, float, int]] = set()
-    for i, r in enumerate(records):
-        if (r.mm, r.deg, r.seed) in seen:
-            raise ConfigError(f"{path}: trials[{i}]: seed {r.seed} at {r.condition.pose_noise} appears twice")
-        seen.add((r.mm, r.deg, r.seed))
-    return [r for r in records if r.failure not in INFRASTRUCTURE_FAILURES]  # those run again
+def _decode(t: object, where: str) -> dict:
+    return TrialRecord.from_json(t, where).to_json()
 
 
-def save_store(path: Path, task: TaskSpec, records: Iterable[TrialRecord]) -> None:
-    write_trial_store(path, store_key(task), (r.to_json() for r in sorted(records, key=lambda r: (r.mm, r.deg, r.seed))))
+def _encode(cell: Cell, r: TrialResult) -> dict:
+    return TrialRecord.from_result(Condition(**cell.record), r).to_json()
+
+
+def migrate_v1(identity: Mapping[str, object]) -> Callable[[dict], dict]:
+    """How a store of schema 1 (``{"key": {version, task, task_file_sha256, policy, noise_on, split}, "trials"}``) reads
+    as today's store of ``identity``: what the key recorded is compared as recorded; what it did not record is what
+    that code did: the exact render (the noisy oracle never scans), no fingerprint (the builtin policy reports
+    none), the outline refinement as today (it never acts without a cloud), and today's pipeline versions."""
+
+    def migrate(raw: dict) -> dict:
+        key = raw.get("key")
+        if not isinstance(key, dict) or key.get("version") != 1:
+            raise ConfigError(f"a sweep store of an earlier layout without a version-1 'key' ({key!r}); pass --fresh")
+        old = json.loads(json.dumps(identity))
+        for k in ("task", "task_file_sha256", "policy", "split"):
+            old[k] = key.get(k)
+        old["policy_options"] = [["noise_on", key.get("noise_on")]]
+        if "sweep" in key:  # a sensor sweep's store (eval/sensor_sweep.py): refused, naming it
+            old["sweep"] = key["sweep"]
+        return {"identity": old, "axes": list(STORE_AXES), "trials": raw["trials"]}
+
+    return migrate
 
 
 # ------------------------------------------------------------------------------------------- aggregation
@@ -588,53 +588,71 @@ def summary_markdown(cfg: SweepConfig, per_task: dict[str, tuple[list[LevelRow],
 # ------------------------------------------------------------------------------------------- the sweep
 @dataclass
 class TaskState:
-    """One task's sweep in progress."""
+    """One task's sweep in progress: the task as read, its store (``<out>/<task>.json``) and the learned errors."""
 
     spec: TaskSpec
-    store: Path
-    records: list[TrialRecord] = field(default_factory=list)
+    store: TrialStore
     learned: LearnedErrors = field(default_factory=lambda: LearnedErrors(LEARNED_POLICY, note="not measured"))
 
-
-def jobs_to_run(cfg: SweepConfig, state: TaskState) -> Iterator[tuple[TrialJob, Condition]]:
-    """The (job, condition) of every trial the store lacks, level by level, seeds ascending."""
-    done = {(r.mm, r.deg, r.seed) for r in state.records}
-    for cond in cfg.conditions():
-        for s in cfg.seeds:
-            if (cond.mm, cond.deg, s) not in done:
-                yield TrialJob(task=state.spec, policy=POLICY, seed=s, split="test", policy_options=policy_options(cond)), cond
+    @property
+    def records(self) -> list[TrialRecord]:
+        return [TrialRecord.from_json(r, str(self.store.path)) for r in self.store.records]
 
 
-def run_sweep(cfg: SweepConfig, states: dict[str, TaskState], on_progress: Callable[[str, Condition, TrialRecord], None] | None = None
-              ) -> None:
-    """Run every missing trial of every task in one pool (``cfg.backend``, ``cfg.workers``).
+def prepare(cfg: SweepConfig, fresh: bool = False, lock: bool = True) -> dict[str, TaskState]:
+    """Each task read (a bad task file is a ConfigError here, before any trial) with the trials its store in
+    ``cfg.out`` already holds (none with ``fresh``: they are discarded at the first new trial); a store of another
+    sweep is refused. ``lock``: each store is locked until :func:`close`."""
+    states: dict[str, TaskState] = {}
+    try:
+        for name in cfg.tasks:
+            task = get_task(name)
+            policy = make_policy(POLICY, task=name)
+            try:
+                model = policy.fingerprint
+            finally:
+                policy.close()
+            identity = run_identity(base_spec(cfg, task), task, model)
+            store = open_sweep_store(cfg.out / f"{name}.json", identity, STORE_AXES, _decode, fresh, migrate_v1(identity), lock)
+            states[name] = TaskState(task, store)
+    except BaseException:
+        close(states)
+        raise
+    return states
 
-    Each finished trial rewrites its task's store, each finished level its CSV, each finished task its plot,
-    and ``summary.md`` follows; an interrupt loses at most the trials in flight.
-    """
-    owner: dict[TrialJob, tuple[str, Condition]] = {}
 
-    def jobs() -> Iterator[TrialJob]:
-        for name, state in states.items():
-            for job, cond in jobs_to_run(cfg, state):
-                owner[job] = (name, cond)
-                yield job
+def close(states: Mapping[str, object]) -> None:
+    """Let go of every store's lock (either sweep's states)."""
+    for s in states.values():
+        s.store.close()  # type: ignore[attr-defined]
 
-    def record(job: TrialJob, r: TrialResult) -> None:
-        name, cond = owner.pop(job)
-        state = states[name]
-        rec = TrialRecord.from_result(cond, r)
-        state.records = [x for x in state.records if (x.mm, x.deg, x.seed) != (cond.mm, cond.deg, rec.seed)] + [rec]
-        save_store(state.store, state.spec, state.records)
-        if is_complete(cond, state.records, cfg.seeds):
-            write_task_outputs(cfg, states, name)
-        if on_progress is not None:
-            on_progress(name, cond, rec)
 
-    with closing(open_pool(cfg.backend, cfg.workers, cfg.address)) as pool:
-        execute_jobs(jobs=jobs(), workers=cfg.workers, on_result=record, pool=pool)
+def batches(cfg: SweepConfig, states: Mapping[str, TaskState]) -> list[Batch]:
+    cells = sweep_cells(cfg)
+    return [Batch(s.spec, base_spec(cfg, s.spec), s.store, cells, encode=_encode, label=name) for name, s in states.items()]
+
+
+def missing_trials(cfg: SweepConfig, states: Mapping[str, TaskState]) -> int:
+    return sum(1 for b in batches(cfg, states) for _ in b.pending())
+
+
+def run_sweep(cfg: SweepConfig, states: dict[str, TaskState], pool: TrialPool | None = None, progress: str | None = None) -> int:
+    """Run every missing trial of every task through the batch runner on ``pool`` (else one of ``cfg.backend``,
+    ``cfg.workers``); returns how many ran. Each finished trial rewrites its task's store, each finished level its
+    CSV and plot, and ``summary.md`` follows; an interrupt loses at most the trials in flight."""
+    todo = batches(cfg, states)
+
+    def level_done(b: Batch, cell: Cell, r: TrialResult) -> None:
+        if is_complete(Condition(**cell.record), states[b.label].records, cfg.seeds):
+            write_task_outputs(cfg, states, b.label)
+
+    ran = 0
+    if any(True for b in todo for _ in b.pending()):
+        with closing(open_pool(cfg.backend, cfg.workers, cfg.address)) if pool is None else nullcontext(pool) as p:
+            ran = run_batches(todo, p, on_result=level_done, progress=progress)
     for name in states:
         write_task_outputs(cfg, states, name)
+    return ran
 
 
 def write_task_outputs(cfg: SweepConfig, states: dict[str, TaskState], name: str) -> None:
@@ -645,18 +663,3 @@ def write_task_outputs(cfg: SweepConfig, states: dict[str, TaskState], name: str
     plot_task(cfg.out / f"{name}.png", state.spec, cfg, rows, state.learned)
     per_task = {n: (task_rows(cfg, n, s.records), s.learned) for n, s in states.items()}
     replace_atomically(cfg.out / "summary.md", lambda f: f.write(summary_markdown(cfg, per_task)))
-
-
-def prepare(cfg: SweepConfig, fresh: bool = False) -> dict[str, TaskState]:
-    """Each task read (a bad task file is a ConfigError here, before any trial) with the trials its store in
-    ``cfg.out`` already holds (none with ``fresh``: they are discarded at the first new trial)."""
-    states = {}
-    for name in cfg.tasks:
-        spec = get_task(name)
-        store = cfg.out / f"{name}.json"
-        states[name] = TaskState(spec, store, [] if fresh else load_store(store, spec))
-    return states
-
-
-def missing_trials(cfg: SweepConfig, states: dict[str, TaskState]) -> int:
-    return sum(1 for s in states.values() for _ in jobs_to_run(cfg, s))
