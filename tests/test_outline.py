@@ -14,7 +14,6 @@ from simassembly.tasks.outline import (
     MIN_POINTS,
     OUTLINE_REFINEMENT_VERSION,
     fit_outline,
-    outline_store_key,
     refine_by_outline,
     task_outline,
 )
@@ -144,10 +143,14 @@ def test_plug_promises_its_outline_only_where_its_ranges_keep_the_length_side_lo
 
 
 def test_only_the_plug_task_promises_an_outline_and_only_its_stores_record_the_refinement():
+    from simassembly.eval.spec import RunSpec, run_identity
+
     assert task_outline(get_task("plug")) == PLUG
-    assert outline_store_key(get_task("plug")) == {"outline_refinement": OUTLINE_REFINEMENT_VERSION}
+    plug = run_identity(RunSpec(task="plug"), get_task("plug"), None)
+    assert plug["outline_refinement"] is True and plug["versions"]["refinement"] == OUTLINE_REFINEMENT_VERSION
     for name in (n for n in task_names() if n != "plug"):
-        assert task_outline(get_task(name)) is None and outline_store_key(get_task(name)) == {}
+        other = run_identity(RunSpec(task=name), get_task(name), None)
+        assert task_outline(get_task(name)) is None and "outline_refinement" not in other and "refinement" not in other["versions"]
 
 
 def test_the_refine_stage_turns_onto_the_outline_before_the_placement_prior(monkeypatch):

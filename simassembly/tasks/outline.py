@@ -43,15 +43,9 @@ MAX_SIDE_TILT = np.radians(45.0)
 ON_TABLE_TOLERANCE = 0.008
 
 
-#: names what :func:`refine_by_outline` does; stores of trials that it acted on record it, and a change to what it
+#: names what :func:`refine_by_outline` does; the run identity (``eval/spec.py``) of trials it acts on records it, and a change to what it
 #: returns must change it, so stored trials of two refinements never mix
 OUTLINE_REFINEMENT_VERSION = 1
-
-
-def outline_store_key(task: TaskSpec) -> dict[str, int]:
-    """What a store of ``task``'s trials adds to its key for the outline refinement: its version where it acts
-    (the task's family promises an outline), nothing where it never does, so those stores stay valid."""
-    return {} if task_outline(task) is None else {"outline_refinement": OUTLINE_REFINEMENT_VERSION}
 
 
 def task_outline(task: TaskSpec) -> PlanOutline | None:
