@@ -12,13 +12,15 @@ pose error, the tolerance curve's axis (``eval/sweep.py``).
 What differs from the tolerance curve, and why a module of its own: the x-axis is the sensor's scale, not
 a pose error; the policy is a free choice, so the store is keyed by it (its spec, options and the model's
 fingerprint, e.g. the checkpoint's SHA-256) and by the sensor preset (its name and a digest of its
-parameters): a retrained checkpoint or an edited preset never reuses stored trials. The store's file
-format, the level parser, the 50% point and the Clopper-Pearson interval are the tolerance sweep's and
-``eval/metrics.py``'s.
+parameters): a retrained checkpoint or an edited preset never reuses stored trials. The store (``eval/store.py``,
+keyed by ``eval/spec.run_identity`` with the scale left to the records), the batch runner (``eval/batch.py``),
+the level parser, the 50% point and the Clopper-Pearson interval are shared with the tolerance sweep and
+``eval/metrics.py``.
 
 Files in the output folder, each replaced atomically whenever it changes:
 
-* ``<task>.json``: every finished trial (the store; a rerun continues from it);
+* ``<task>.json``: every finished trial, records carrying their level ``scale`` (the store; a rerun continues
+  from it; one of schema 1 reads through :func:`migrate_v1`);
 * ``<task>.csv``: one row per finished level (n, successes, rate, 95% interval, the medians of the
   policy's pose-estimate errors, failure counts);
 * ``<task>.png``: success against K with interval bars, and the estimate errors against K;

@@ -17,7 +17,10 @@ centre and modulo A's symmetry.
 
 Files in the output folder, each replaced atomically (temp file, fsync, rename) whenever it changes:
 
-* ``<task>.json``: every finished trial (the sweep's store; a rerun continues from it);
+* ``<task>.json``: every finished trial, a trial store (``eval/store.py``) keyed by the run identity
+  (``eval/spec.py``: the noisy oracle with ``noise_on=b``, the exact render, the task file, the pipeline's versions)
+  whose records carry their level (``mm``, ``deg``); a rerun continues from it, a store of another identity is
+  refused, and a store of schema 1 (its ``key`` beside the trials) reads through :func:`migrate_v1`;
 * ``<task>.csv``: one row per finished level (n, successes, rate, Clopper-Pearson 95% interval,
   failure counts), rewritten after each level;
 * ``<task>.png``: the curves with interval bars, the 50% points, the check's limits and the learned
