@@ -35,6 +35,7 @@ from .cli import add_old_spelling
 from .errors import ConfigError, SimAssemblyError
 from .eval.backends import add_backend_arguments, check_backend, open_pool
 from .eval.runner import TrialJob, execute_jobs
+from .eval.spec import RunSpec
 from .tasks import get_task
 
 WARM_SEED = 100_000  # the warm-up trials' seeds, far from the timed ones
@@ -48,7 +49,7 @@ def whole_command(task: str, policy: str, trials: int, workers: int, backend: st
                   address: str | None = None) -> tuple[float, list[tuple]]:
     """Wall seconds of one ``simassembly.run`` in a fresh process, and its per-seed outcomes."""
     cmd = [sys.executable, "-m", "simassembly.run", "--task", task, "--policy", policy, "--trials", str(trials),
-           "--workers", str(workers), "--backend", backend, "--json", str(out)]
+           "--workers", str(workers), "--backend", backend, "--out", str(out), "--fresh"]
     if address is not None:
         cmd += ["--address", address]
     t0 = time.perf_counter()
@@ -63,12 +64,13 @@ def warm(task: str, policy: str, trials: int, workers: int, backend: str,
          address: str | None = None) -> tuple[float, list[tuple]]:
     """Wall seconds of ``trials`` trials on a pool warmed by ``2 x workers`` others, and their outcomes."""
     spec = get_task(task)
+    run = RunSpec(task=spec.name, policy=policy)
     with closing(open_pool(backend, workers, address)) as pool:
-        warmup = [TrialJob(spec, policy, WARM_SEED + i) for i in range(2 * workers)]
+        warmup = [TrialJob(spec, run, WARM_SEED + i) for i in range(2 * workers)]
         execute_jobs(warmup, workers, lambda j, r: None, pool=pool)
         got = []
         t0 = time.perf_counter()
-        execute_jobs([TrialJob(spec, policy, s) for s in range(trials)], workers, lambda j, r: got.append(r.to_json()), pool=pool)
+        execute_jobs([TrialJob(spec, run, s) for s in range(trials)], workers, lambda j, r: got.append(r.to_json()), pool=pool)
         return time.perf_counter() - t0, _outcomes(got)
 
 

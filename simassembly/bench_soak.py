@@ -24,6 +24,7 @@ from pathlib import Path
 from .cli import add_out_argument, add_task_argument, tasks_of
 from .errors import ConfigError, SimAssemblyError
 from .eval.runner import LocalPool, TrialJob
+from .eval.spec import RunSpec
 from .outputs import check_output_file
 from .tasks import get_task
 
@@ -90,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         if n % a.every == 0 or n in (1, WARM_TRIAL, a.trials):
             sample(n)
 
-    jobs = (TrialJob(specs[i % len(specs)], a.policy, i) for i in range(a.trials))
+    jobs = (TrialJob(specs[i % len(specs)], RunSpec(task=specs[i % len(specs)].name, policy=a.policy), i) for i in range(a.trials))
     with LocalPool(1) as pool:
         pool.run(jobs, record)
     if out is not None:

@@ -154,8 +154,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"total wall time of {a.trials} trials: {total:.1f} s")
     if a.workers > 1:
         from .eval.runner import TrialJob, execute_jobs
+        from .eval.spec import RunSpec
 
-        jobs = [TrialJob(task, a.policy, a.seed + i) for i in range(a.trials)]
+        jobs = [TrialJob(task, RunSpec(task=task.name, policy=a.policy), a.seed + i) for i in range(a.trials)]
         t = time.perf_counter()
         execute_jobs(jobs, a.workers, lambda job, r: None)
         par = time.perf_counter() - t

@@ -17,6 +17,8 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from .errors import ConfigError
+
 
 def warn_old_spelling(old: str, new: str) -> None:
     print(f"warning: {old} is an old spelling of {new}; it still works, but use {new}", file=sys.stderr)
@@ -51,8 +53,8 @@ class _TaskList(argparse.Action):
         for name in (x.strip() for x in str(values).split(",")):
             if name and name not in have:
                 have.append(name)
-        if not have:
-            parser.error(f"{option_string} {values!r}: name at least one task")
+        if not have:  # refused by tasks_of, where the front end reports bad input (exit 2)
+            namespace._task_blank = f"{option_string} {values!r}"
         setattr(namespace, self.dest, have)
 
 
@@ -73,7 +75,10 @@ def add_task_argument(parser: argparse.ArgumentParser, help: str, required: bool
 
 
 def tasks_of(args: argparse.Namespace) -> list[str]:
-    """The tasks ``--task`` named, or the parser's default."""
+    """The tasks ``--task`` named, or the parser's default; ConfigError for a ``--task`` that names none."""
+    blank = getattr(args, "_task_blank", None)
+    if blank is not None and not args.tasks:
+        raise ConfigError(f"{blank}: name at least one task")
     return list(args.tasks) if args.tasks else list(getattr(args, "_task_default", ()))
 
 

@@ -134,7 +134,7 @@ def test_jobs_are_made_as_they_run(monkeypatch, tmp_path, capsys):
         calls.append(job.seed)
         if len(calls) == 3:
             raise KeyboardInterrupt
-        return TrialResult(task.name, job.policy, job.seed, 0, True, None, "", 0.0, 0.0)
+        return TrialResult(task.name, job.spec.policy, job.seed, 0, True, None, "", 0.0, 0.0)
 
     monkeypatch.setattr(runner, "run_job", fake)
     out = tmp_path / "r.json"

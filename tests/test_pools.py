@@ -13,6 +13,7 @@ import pytest
 from simassembly.errors import ConfigError
 from simassembly.eval.backends import check_backend, open_pool
 from simassembly.eval.runner import LocalPool, TrialJob, WorkerDiedError, execute_jobs
+from simassembly.eval.spec import RunSpec
 from simassembly.run import main as run_main
 from simassembly.tasks import get_task
 
@@ -25,7 +26,7 @@ def _outcomes(results):
 def serial_bread():
     spec = get_task("bread")
     got = []
-    execute_jobs([TrialJob(spec, "oracle", s) for s in range(4)], 1, lambda j, r: got.append(r))
+    execute_jobs([TrialJob(spec, _oracle(spec), s) for s in range(4)], 1, lambda j, r: got.append(r))
     return _outcomes(got)
 
 
@@ -83,9 +84,9 @@ def test_local_pool_keeps_its_workers_across_calls_and_gives_serial_outcomes(ser
     spec = get_task("bread")
     with LocalPool(2) as pool:
         first, second = [], []
-        pool.run([TrialJob(spec, "oracle", s) for s in range(2)], lambda j, r: first.append(r))
+        pool.run([TrialJob(spec, _oracle(spec), s) for s in range(2)], lambda j, r: first.append(r))
         pids = set(pool._executor._processes)
-        pool.run([TrialJob(spec, "oracle", s) for s in range(2, 4)], lambda j, r: second.append(r))
+        pool.run([TrialJob(spec, _oracle(spec), s) for s in range(2, 4)], lambda j, r: second.append(r))
         assert set(pool._executor._processes) == pids and len(pids) == 1  # the same spawned worker: imported once
     assert _outcomes(first + second) == serial_bread
 
@@ -103,7 +104,7 @@ def test_local_pool_reports_a_killed_worker_with_the_lost_seeds():
                 os.kill(pid, signal.SIGKILL)
 
     with pytest.raises(WorkerDiedError, match="seeds"):
-        pool.run([TrialJob(spec, "oracle", s) for s in range(8)], kill_worker_on_first_result)
+        pool.run([TrialJob(spec, _oracle(spec), s) for s in range(8)], kill_worker_on_first_result)
     pool.close()
     assert len(got) < 8
 
@@ -116,7 +117,7 @@ def test_ray_pool_streams_the_serial_outcomes_and_stops_its_instance(serial_brea
     got, when = [], []
     with open_pool("ray", 2) as pool:
         assert pool.workers == 2
-        pool.run([TrialJob(spec, "oracle", s) for s in range(4)], lambda j, r: (got.append(r), when.append(time.perf_counter())))
+        pool.run([TrialJob(spec, _oracle(spec), s) for s in range(4)], lambda j, r: (got.append(r), when.append(time.perf_counter())))
     assert _outcomes(got) == serial_bread
     assert when == sorted(when) and len(set(when)) == 4  # one callback per trial as it ends, not one batch at the end
     assert not ray.is_initialized()  # the local instance this command started is stopped
@@ -137,7 +138,7 @@ def test_ray_pool_reports_a_dead_actor_with_the_lost_seeds():
 
     try:
         with pytest.raises(WorkerDiedError, match="Ray worker died.*seeds"):
-            pool.run([TrialJob(spec, "oracle", s) for s in range(8)], kill_actors_on_first_result)
+            pool.run([TrialJob(spec, _oracle(spec), s) for s in range(8)], kill_actors_on_first_result)
     finally:
         pool.close()
     assert len(got) < 8
@@ -170,3 +171,7 @@ def test_bench_soak_exits_2_on_bad_input(argv, capsys):
 
     assert main(argv) == 2
     assert "error:" in capsys.readouterr().err
+
+
+def _oracle(task) -> RunSpec:
+    return RunSpec(task=task.name, policy="oracle")

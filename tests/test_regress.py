@@ -102,17 +102,17 @@ def test_a_row_can_name_its_sensor_and_a_bad_one_is_refused(tmp_path):
 @pytest.mark.slow
 def test_a_sensor_row_scans_with_that_sensor(tmp_path, monkeypatch):
     """The row's sensor reaches the trial: the job carries the preset's model, not the ideal one."""
-    from simassembly import regress
+    from simassembly.eval import runner
     from simassembly.sim.sensor import get_sensor
 
     seen = []
-    real = regress.execute_jobs
+    real = runner.run_job
 
-    def spy(jobs, workers, on_result, pool=None):
-        seen.extend(j.sensor for j in jobs)
-        return real(jobs, workers, on_result, pool=pool)
+    def spy(job, policies, on_tick=None):
+        seen.append(job.spec.sensor_model())
+        return real(job, policies, on_tick)
 
-    monkeypatch.setattr(regress, "execute_jobs", spy)
+    monkeypatch.setattr(runner, "run_job", spy)
     path = _baseline(tmp_path, {"tolerance": 0, "r": {"policy": "oracle", "sensor": "harsh",
                                                       "bread": {"seed": 0, "trials": 1, "successes": 1}}})
     assert regress_main(["--baseline", path, "--workers", "1"]) == 0

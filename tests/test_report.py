@@ -265,7 +265,7 @@ def test_run_with_a_bad_report_exits_2_before_any_trial(tmp_path, capsys, monkey
     bad = tmp_path / "taken" if kind == "a file" else Path("/proc/self/report")
     if kind == "a file":
         bad.write_text("x")
-    monkeypatch.setattr(run, "execute_jobs", lambda *a, **k: pytest.fail("a trial ran"))
+    monkeypatch.setattr(run, "run_batches", lambda *a, **k: pytest.fail("a trial ran"))
     out = tmp_path / "r.json"
     assert run.main(["--task", "bread", "--policy", "oracle", "--trials", "1", "--json", str(out), "--report", str(bad)]) == 2
     err = capsys.readouterr().err
@@ -288,13 +288,14 @@ def test_compare_with_a_bad_report_exits_2_before_any_trial(tmp_path, capsys, mo
 
 def test_an_interrupted_run_keeps_its_results_file_and_reports_what_finished(tmp_path, capsys, monkeypatch):
     import simassembly.run as run
+    from simassembly.eval import runner
 
-    def one_trial_then_ctrl_c(jobs, workers, record, pool=None):
+    def one_trial_then_ctrl_c(self, jobs, record):
         job = next(iter(jobs))
         record(job, _trial(job.seed, "missed_grasp", "planned", "bread", "oracle", "pads closed to 1 mm"))
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(run, "execute_jobs", one_trial_then_ctrl_c)
+    monkeypatch.setattr(runner.LocalPool, "run", one_trial_then_ctrl_c)
     out, rep = tmp_path / "r.json", tmp_path / "rep"
     assert run.main(["--task", "bread", "--policy", "oracle", "--trials", "3", "--json", str(out), "--report", str(rep)]) == 130
     assert [t["seed"] for t in json.loads(out.read_text())["trials"]] == [0]

@@ -514,10 +514,11 @@ def test_dataset_camera_clouds_use_the_sensor(tmp_path, capsys):
 @pytest.mark.slow
 def test_workers_scan_as_a_serial_run_does():
     from simassembly.eval.runner import TrialJob, execute_jobs
+    from simassembly.eval.spec import RunSpec
     from simassembly.tasks import get_task
 
     task = get_task("bread")
-    jobs = lambda: [TrialJob(task, "twobytwo", s, sensor=REALISTIC) for s in (0, 1)]  # noqa: E731
+    jobs = lambda: [TrialJob(task, RunSpec(task=task.name, policy="twobytwo", sensor="realistic"), s) for s in (0, 1)]  # noqa: E731
     serial, parallel = {}, {}
     execute_jobs(jobs(), 1, lambda job, r: serial.__setitem__(job.seed, r))
     execute_jobs(jobs(), 2, lambda job, r: parallel.__setitem__(job.seed, r))

@@ -152,9 +152,7 @@ def test_train_task_flag_repeats_and_splits(tmp_path, capsys):
     assert main(["--task", "bread,nosuchtask", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "'nosuchtask'" in err and "bread" in err and not (tmp_path / "o").exists()
-    with pytest.raises(SystemExit) as exc:
-        main(["--task", ","])
-    assert exc.value.code == 2 and "--task ','" in capsys.readouterr().err
+    assert main(["--task", ","]) == 2 and "--task ','" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------ hostile input: refused before any step

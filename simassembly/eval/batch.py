@@ -65,11 +65,23 @@ class Batch:
                 if self.store is None or self.store.get(seed, **cell.record) is None:
                     yield TrialJob(self.task, spec, seed, video), i
 
+    @property
+    def size(self) -> int:
+        """How many trials the batch asks for (its seeds times its cells)."""
+        return self.spec.trials * len(self.cells)
+
     def have(self) -> int:
-        """How many of the batch's trials its store holds already."""
+        """How many of the batch's trials its store holds already (counted from the store: a batch of a billion
+        seeds costs nothing up front)."""
         if self.store is None:
             return 0
-        return sum(self.store.get(s, **c.record) is not None for c in self.cells for s in self.spec.seeds)
+        cells = {tuple(_key(c.record.get(a)) for a in self.store.axes) for c in self.cells}
+        return sum(rec["seed"] in self.spec.seeds and tuple(_key(rec.get(a)) for a in self.store.axes) in cells
+                   for rec in self.store.records)
+
+
+def _key(v: object) -> object:
+    return tuple(_key(x) for x in v) if isinstance(v, (list, tuple)) else v
 
 
 OnResult = Callable[[Batch, Cell, TrialResult], None]
@@ -93,12 +105,12 @@ def run_batches(batches: Sequence[Batch], pool: TrialPool, on_result: OnResult |
                 owner[job] = (b, i)
                 yield job
 
-    todo = sum(1 for b in batches for _ in b.pending())
+    total = sum(b.size for b in batches)
     bar = None
-    if progress and todo:
+    if progress and total > have:
         from tqdm import tqdm
 
-        bar = tqdm(total=have + todo, initial=have, desc=progress, unit="trial", file=sys.stderr)
+        bar = tqdm(total=total, initial=have, desc=progress, unit="trial", file=sys.stderr)
     ran = 0
     ok = sum(bool(rec.get("success")) for b in batches if b.store is not None for rec in b.store.records)
 

@@ -90,6 +90,7 @@ class RunSpec:
         if isinstance(k, bool) or not isinstance(k, (int, float)) or not (math.isfinite(k) and k >= 0):
             raise ConfigError(f"--sensor-noise-scale {k!r}: must be a finite number >= 0 (0: the ideal sensor)")
         object.__setattr__(self, "sensor_noise_scale", float(k))
+        self.sensor_model()  # a preset from a plugin that does not load is bad input now, not in the first trial
         if not isinstance(self.outline_refinement, bool):
             raise ConfigError(f"--outline-refinement {self.outline_refinement!r}: expected on or off")
         if self.split not in SPLITS:
@@ -167,7 +168,12 @@ def identity_diff(stored: Mapping[str, object], now: Mapping[str, object]) -> li
 # ----------------------------------------------------------------------------- the command line, built from the fields
 def _help(f: dataclasses.Field) -> str:
     text = f.metadata["help"]
-    return text() if callable(text) else text  # a callable: choices known only once the registries are read
+    if not callable(text):
+        return text
+    try:  # a callable: choices known only once the registries are read
+        return text()
+    except ConfigError as exc:  # a broken plugin: the run reports it as bad input; the parser is still built
+        return f"(its choices cannot be listed: {exc})"
 
 
 def _show(f: dataclasses.Field, value: object) -> str:
