@@ -40,11 +40,11 @@ from .data import success_baseline
 from .errors import ConfigError, InfrastructureError, SimAssemblyError, UnknownNameError
 from .eval.backends import add_backend_arguments, check_backend, open_pool
 from .eval.batch import Batch, run_batches
-from .eval.results import INFRASTRUCTURE_FAILURES, write_json_atomic
+from .eval.results import INFRASTRUCTURE_FAILURES
 from .eval.runner import WorkerDiedError
 from .eval.spec import RunSpec
 from .eval.trial import TrialResult
-from .outputs import check_output_file
+from .outputs import check_output_file, write_json_atomic
 from .policies import check_policy_spec, make_policy, options_tuple
 from .sim.renderer import check_gl_env, check_renderer
 from .sim.sensor import DEFAULT_SENSOR, sensor_names

@@ -181,8 +181,9 @@ def test_the_refine_stage_turns_onto_the_outline_before_the_placement_prior(monk
 
 
 def test_run_flag_and_resume_key(tmp_path, capsys):
-    from simassembly.eval.results import load_results, summarize, write_json_atomic
+    from simassembly.eval.results import load_results, summarize
     from simassembly.eval.spec import RunSpec
+    from simassembly.outputs import write_json_atomic
     from simassembly.run import main as run_main
 
     with pytest.raises(SystemExit) as exit_:

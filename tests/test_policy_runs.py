@@ -11,9 +11,10 @@ import textwrap
 import pytest
 
 import simassembly.eval.runner as runner
-from simassembly.eval.results import summarize, task_file_digest, write_json_atomic
+from simassembly.eval.results import summarize, task_file_digest
 from simassembly.eval.spec import RunSpec
 from simassembly.eval.trial import TrialResult, failed_result
+from simassembly.outputs import write_json_atomic
 from simassembly.policies import make_policy, parse_policy_options
 from simassembly.run import main as run_main
 from simassembly.tasks import get_task

@@ -191,8 +191,9 @@ def test_a_scan_does_not_depend_on_the_scenes_scanned_before(monkeypatch):
 def test_resume_refuses_realistic_trials_of_an_older_pipeline_and_keeps_ideal_ones(tmp_path):
     import json
 
-    from simassembly.eval.results import load_results, summarize, write_json_atomic
+    from simassembly.eval.results import load_results, summarize
     from simassembly.eval.spec import RunSpec
+    from simassembly.outputs import write_json_atomic
     from simassembly.sim.sensor import PERCEPTION_VERSION
 
     realistic, ideal = RunSpec(task="cup", policy="oracle", sensor="realistic"), RunSpec(task="cup", policy="oracle", sensor="ideal")

@@ -12,9 +12,10 @@ from pathlib import Path
 import pytest
 
 import simassembly.eval.runner as run_mod
-from simassembly.eval.results import summarize, task_file_digest, write_json_atomic
+from simassembly.eval.results import summarize, task_file_digest
 from simassembly.eval.spec import RunSpec
 from simassembly.eval.trial import failed_result
+from simassembly.outputs import write_json_atomic
 from simassembly.run import main as run_main
 from simassembly.tasks import get_task
 

@@ -463,8 +463,9 @@ def test_run_refuses_a_bad_sensor_before_any_trial(capsys):
 def test_resume_refuses_a_file_of_another_sensor(tmp_path):
     import json
 
-    from simassembly.eval.results import load_results, summarize, write_json_atomic
+    from simassembly.eval.results import load_results, summarize
     from simassembly.eval.spec import RunSpec
+    from simassembly.outputs import write_json_atomic
     from simassembly.tasks import get_task
 
     cup = get_task("cup")

@@ -8,10 +8,11 @@ import json
 import pytest
 
 from simassembly.errors import ConfigError
-from simassembly.eval.results import load_results, summarize, write_json_atomic
+from simassembly.eval.results import load_results, summarize
 from simassembly.eval.spec import RunSpec, run_identity
 from simassembly.eval.store import SCHEMA, SCHEMA_VERSION, TrialStore
 from simassembly.eval.trial import failed_result
+from simassembly.outputs import write_json_atomic
 from simassembly.tasks import get_task
 
 IDENT = {"identity_version": 2, "task": "cup", "policy": "oracle"}

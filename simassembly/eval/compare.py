@@ -29,11 +29,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import ConfigError, PolicyError
+from ..outputs import write_json_atomic
 from ..policies import PolicyOptions, check_policy_spec, make_policy, parse_policy_options
 from ..tasks import TaskSpec, get_task
 from .backends import open_pool
 from .batch import Batch, Cell, run_batches
-from .results import INFRASTRUCTURE_FAILURES, decode_trial, trial_from_json, write_json_atomic
+from .results import INFRASTRUCTURE_FAILURES, decode_trial, trial_from_json
 from .spec import RunSpec, identity_sha256, run_identity
 from .store import TrialStore
 from .trial import TrialResult

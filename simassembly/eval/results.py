@@ -20,7 +20,6 @@ from pathlib import Path
 
 from ..control.insertion import InsertionOutcome
 from ..errors import ConfigError
-from ..outputs import replace_atomically, to_standard_json, write_json_atomic  # noqa: F401 (the results' writers)
 from ..policies import options_tuple
 from ..sim.sensor import perception_tag
 from ..tasks import TaskSpec

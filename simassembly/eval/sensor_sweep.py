@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, UnknownNameError
+from ..outputs import replace_atomically
 from ..policies import LEARNED_NAMES, PolicyOptions, check_policy_spec, make_policy, options_tuple, policy_choices
 from ..provenance import git_commit
 from ..sim.sensor import DEFAULT_SENSOR, get_sensor, noisy_sensor_names, sensor_names
@@ -49,7 +50,7 @@ from ..tasks import TaskSpec, get_task
 from .backends import check_backend, open_pool
 from .batch import Batch, Cell, run_batches
 from .metrics import success_interval
-from .results import INFRASTRUCTURE_FAILURES, replace_atomically
+from .results import INFRASTRUCTURE_FAILURES
 from .runner import TrialPool
 from .spec import RunSpec, run_identity
 from .store import TrialStore

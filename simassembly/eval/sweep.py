@@ -44,13 +44,14 @@ import numpy as np
 
 from ..errors import ConfigError, SimAssemblyError, UnknownNameError
 from ..geometry import invert_pose, relative_pose_error
+from ..outputs import replace_atomically
 from ..policies import make_policy, options_tuple
 from ..tasks import TaskSpec, get_task, known_task_names
 from .backends import check_backend, open_pool
 from .batch import Batch, Cell, run_batches
 from .metrics import aligned_truth, success_interval
 from .pose_benchmark import held_out_data
-from .results import INFRASTRUCTURE_FAILURES, replace_atomically
+from .results import INFRASTRUCTURE_FAILURES
 from .runner import TrialPool
 from .spec import RunSpec, run_identity
 from .store import TrialStore
