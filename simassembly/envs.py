@@ -29,7 +29,8 @@ and termination then; truncated after ``max_steps`` (also registered as
 ``max_episode_steps``, so the standard ``TimeLimit`` wrapper applies).
 
 Both scan with the shared default sensor (``sim/sensor.py``, ``DEFAULT_SENSOR``: the same as ``run`` and
-``run_trial``); ``sensor="ideal"`` (any preset) and ``sensor_noise_scale=K`` choose another.
+``run_trial``); ``sensor="ideal"`` (any preset) and ``sensor_noise_scale=K`` choose another. The joint level's
+per-step scans skip the cameras' extrinsic refinement, which registers on the still workcell.
 
 ``reward="dense"`` (both levels) adds a shaped reward: 1.0 on success, else
 ``-(min(t_err / 0.1 m, 1) + min(r_err / pi, 1)) / 2`` in [-1, 0] from A's error
@@ -291,7 +292,10 @@ class JointAssemblyEnv(gym.Env):
         self.images = bool(images)
         self.render_mode = render_mode
         self.reward_kind = reward
-        self.cam_cfg = CameraConfig(width=160, height=120, n_points=n_points, cameras=("cam_left", "cam_right"), sensor=self.sensor)
+        # rescanned every step with the arm moving: the extrinsic refinement (sim/registration.py) registers each
+        # camera on the still workcell once per trial and cannot follow the arm, so the step scans go without it
+        self.cam_cfg = CameraConfig(width=160, height=120, n_points=n_points, cameras=("cam_left", "cam_right"),
+                                    sensor=self.sensor, registration=None)
         lim = 2 * np.pi
         self.action_space = spaces.Box(low=np.array([-lim] * 6 + [0.0], np.float32), high=np.array([lim] * 6 + [1.0], np.float32))
         obs = {

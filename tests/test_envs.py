@@ -51,8 +51,10 @@ def test_pose_env_with_true_poses_succeeds_and_seeding_repeats():
 @pytest.mark.parametrize("env_id", env_ids())
 def test_random_action_rollouts_stay_in_their_spaces(env_id):
     """Random actions: no exception, every observation in its space. 200 steps of a joint env; a pose-level
-    step is a whole robot trial (0.6-1.6 s here), so the pose envs take 50, which keeps CI near 20 minutes."""
-    env = gym.make(env_id, n_points=32)
+    step is a whole robot trial (0.6-1.6 s here), so the pose envs take 50, which keeps CI near 20 minutes; their
+    resets scan with the exact render (a realistic scan with its extrinsic refinement is ~1.5 s more per reset; the
+    default sensor's observations are checked by test_the_default_sensor_observation_is_in_its_space)."""
+    env = gym.make(env_id, n_points=32, **({} if "Joint" in env_id else {"sensor": "ideal"}))
     env.action_space.seed(0)
     obs, _ = env.reset(seed=0)
     for i in range(200 if "Joint" in env_id else 50):
@@ -61,6 +63,19 @@ def test_random_action_rollouts_stay_in_their_spaces(env_id):
         assert np.isfinite(reward) and isinstance(info["is_success"], bool)
         if terminated or truncated:
             obs, _ = env.reset(seed=i + 1)
+    env.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", ["simassembly/Plug-v0", "simassembly/CupJoint-v0"])
+def test_the_default_sensor_observation_is_in_its_space(env_id):
+    """The envs scan as run does (the shared default sensor): the noisy, refined clouds fit the observation space."""
+    from simassembly.sim.sensor import DEFAULT_SENSOR, get_sensor
+
+    env = gym.make(env_id, n_points=64)
+    assert env.unwrapped.sensor == get_sensor(DEFAULT_SENSOR)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs) and obs["visible_a"] == 1 and np.abs(obs["cloud_a"]).sum() > 0
     env.close()
 
 
