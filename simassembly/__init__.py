@@ -1,4 +1,8 @@
-"""simassembly: the 2BY2 robot-assembly experiment in MuJoCo (UR5e + Robotiq 2F-85)."""
+"""simassembly: the 2BY2 robot-assembly experiment in MuJoCo (UR5e + Robotiq 2F-85).
+
+``simassembly.evaluate(policy, tasks=[...], trials=10)`` runs trials from Python (``api.py``); the commands are
+``python -m simassembly.<command>`` (``python -m simassembly.run --help``).
+"""
 
 import os as _os
 
@@ -17,3 +21,15 @@ if _os.environ.get("MUJOCO_GL", "").strip().lower() not in ("", "egl", "osmesa",
     _os.environ["MUJOCO_GL"] = "egl"
 
 __version__ = "0.1.0"
+
+__all__ = ["Evaluation", "evaluate", "__version__"]
+
+
+def __getattr__(name: str):
+    # the API (api.py) imports the simulator: loaded on first use, so `import simassembly` stays cheap
+    if name in ("evaluate", "Evaluation"):
+        import importlib
+
+        # by name: every submodule imports this package first, so the API is reached only once they are loaded
+        return getattr(importlib.import_module("simassembly.api"), name)
+    raise AttributeError(f"module 'simassembly' has no attribute {name!r}")

@@ -178,6 +178,7 @@ class LocalPool:
             raise ConfigError(f"workers {workers!r}: must be an integer in 1..{MAX_WORKERS}")
         self.workers = workers
         self._policies: dict[PolicyKey, Policy] = {}  # this process's
+        self._adopted: set[PolicyKey] = set()  # the caller's policy objects: used here, never closed here
         self._executor = None
         self._sigterm_before = None  # the SIGTERM handler to put back on close (None: not changed)
         if workers > 1:
@@ -190,6 +191,16 @@ class LocalPool:
                 self._sigterm_before = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
             for _ in range(workers - 1):  # one submit per worker: each spawns a process (none is idle yet)
                 self._executor.submit(warm_up)
+
+    def adopt(self, spec: str, task: str, policy: Policy, options: PolicyOptions = ()) -> None:
+        """Run the trials of ``spec`` on ``task`` with ``policy``, an object of this process (the caller keeps
+        it, and closes it). Only a pool without workers can: a spawned worker cannot see the object."""
+        if self._executor is not None:
+            raise ConfigError(f"policy {spec!r} is an object of this process: its trials cannot run in the "
+                              f"{self.workers - 1} spawned workers; use workers=1")
+        key = (spec, tuple(options), task)
+        self._policies[key] = policy
+        self._adopted.add(key)
 
     def __enter__(self) -> LocalPool:
         return self
@@ -266,6 +277,8 @@ class LocalPool:
             if pool is not None:
                 pool.shutdown(wait=True, cancel_futures=True)
         finally:
+            for key in self._adopted:
+                self._policies.pop(key, None)
             _close_all(self._policies)
 
 

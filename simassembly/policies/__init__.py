@@ -11,6 +11,7 @@ from .learned import LEARNED
 from .registry import (
     BUILTIN_NAMES,
     ENTRY_POINT_GROUP,
+    IN_PROCESS_SCHEME,
     PolicyOptions,
     check_policy_spec,
     make_policy,
@@ -25,5 +26,6 @@ LEARNED_NAMES = tuple(LEARNED)  # policies/learned.py imports torch only when a 
 POLICY_NAMES = BUILTIN_NAMES  # the built-in names; policy_choices() adds installed plugins
 
 __all__ = ["GroundTruth", "Policy", "PosePrediction", "POLICY_NAMES", "BUILTIN_NAMES", "LEARNED_NAMES", "ENTRY_POINT_GROUP",
+           "IN_PROCESS_SCHEME",
            "PolicyOptions", "check_policy_spec", "make_policy", "options_tuple", "parse_policy_options", "parse_pose_noise", "plugin_names",
            "policy_choices"]

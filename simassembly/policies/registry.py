@@ -5,7 +5,9 @@ A *policy spec* (``--policy``) is one of (docs/guides/own_policy.md, "Adding a p
 * a built-in name (:data:`BUILTIN_NAMES`: the oracles and every learned checkpoint folder);
 * the name of an entry point in the group ``simassembly.policies`` of an installed package;
 * ``package.module:Factory``, a class or callable importable from ``sys.path``;
-* ``remote://HOST:PORT``, a policy served by ``python -m simassembly.serve``.
+* ``remote://HOST:PORT``, a policy served by ``python -m simassembly.serve``;
+* ``object://LABEL``, a policy object made in the calling process and handed to ``simassembly.evaluate``: it is
+  never built from the spec (:func:`make_policy` refuses it), and its trials run in that process.
 
 A factory is called as ``factory(task=<task name>, **options)`` with the run's ``--policy-opt
 key=value`` options (strings; the factory parses them) and must return a :class:`Policy`. Options a
@@ -29,6 +31,8 @@ from .learned import LEARNED
 
 ENTRY_POINT_GROUP = "simassembly.policies"
 REMOTE_SCHEME = "remote://"
+IN_PROCESS_SCHEME = "object://"
+_IN_PROCESS = re.compile(r"^object://[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 _OPTION_KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _FACTORY_PATH = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$")
 
@@ -130,7 +134,7 @@ def check_policy_spec(spec: object, where: str = "--policy") -> str:
     """``spec`` if it has the form of a policy spec (a known name, ``package.module:Factory`` or
     ``remote://...``), without building the policy; otherwise the error that lists the valid forms."""
     if isinstance(spec, str) and (spec in BUILTINS or spec.startswith(REMOTE_SCHEME) or _FACTORY_PATH.match(spec)
-                                  or spec in plugin_names()):
+                                  or _IN_PROCESS.match(spec) or spec in plugin_names()):
         return spec
     raise UnknownNameError(f"policy ({where})", str(spec), [*policy_choices(), "package.module:Factory", "remote://HOST:PORT"])
 
@@ -180,6 +184,10 @@ def make_policy(spec: str, task: str | None = None, options: Mapping[str, object
     opts = options_tuple(options)
     if not isinstance(spec, str) or not spec:
         raise ConfigError(f"--policy {spec!r}: expected a policy name, package.module:Factory or remote://HOST:PORT")
+    if spec.startswith(IN_PROCESS_SCHEME):
+        raise ConfigError(f"policy {spec!r} names a policy object of the process that made it; it cannot be built from "
+                          "its spec (a worker process or a server cannot see it): run it with simassembly.evaluate(policy_object, "
+                          "workers=1), or give a spec: package.module:Factory")
     if spec.startswith(REMOTE_SCHEME):
         from .remote import RemotePolicy
 
