@@ -1,12 +1,16 @@
 """Train the two-step pose network on a task's dataset (or several tasks'): resumable, time-budgeted.
 
-    python -m simassembly.train --task bread [--minutes 20] [--out policies/twobytwo]
+    python -m simassembly.train --task bread [--minutes 20] [--out runs/train]
     python -m simassembly.train --task cup,flower --task bread,plug --name all   # multi-task
 
 Reads ``data/<task>_train.npz`` (``python -m simassembly.dataset``; ``--data`` names other folders, repeat it
 to train on a mix). A checkpoint is written every ``--save-every`` steps to ``<out>/<name>.ckpt.pt``; rerunning
 the same command resumes it. The final weights go to ``<out>/<name>.pt`` with a model card ``<out>/<name>.md``.
 The training itself is :mod:`simassembly.learning.training`; this front end parses, calls and prints.
+
+The default ``--out`` is ``runs/train`` under the current folder: training never replaces a shipped checkpoint
+(``policies/<policy>/``) unless ``--out`` names that folder. Run the result with ``run --checkpoint
+runs/train/<name>.pt``: its results carry the checkpoint's fingerprint, not the shipped model's.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from .eval.datasets import DEFAULT_DIR, load_training_data
 from .learning.training import TrainConfig, model_config, output_paths, train
 from .tasks import get_task, is_task_path
 
-DEFAULT_OUT = Path("policies/twobytwo")
+DEFAULT_OUT = Path("runs/train")  # the user's folder: shipped checkpoints are replaced only when --out names them
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -307,3 +307,18 @@ def test_several_data_folders_mix_and_hold_out_the_same_shapes_in_each(data_dir,
     assert main(["--task", "bread", "--data", str(data_dir), "--data", str(tmp_path / "none"), "--out",
                  str(tmp_path / "o3"), "--steps", "1"]) == 2
     assert "no dataset" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_train_without_out_writes_to_the_users_runs_folder_never_over_a_shipped_checkpoint(tmp_path, monkeypatch):
+    from simassembly.policies.learned import checkpoint_dir
+
+    data_dir = tmp_path / "data"
+    data_dir.mkdir()
+    np.savez(dataset_path(data_dir, "bread", "train"), **build_dataset(get_task("bread"), "train", 3, n_points=256, progress=False))
+    shipped = {p: p.read_bytes() for p in checkpoint_dir("twobytwo").glob("bread.*")}
+    assert shipped  # the shipped bread checkpoint and its card
+    monkeypatch.chdir(tmp_path)
+    assert main(["--task", "bread", "--data", str(data_dir), "--steps", "1", "--batch", "2", "--threads", "1"]) == 0
+    assert (tmp_path / "runs" / "train" / "bread.pt").is_file() and (tmp_path / "runs" / "train" / "bread.md").is_file()
+    assert {p: p.read_bytes() for p in shipped} == shipped
