@@ -97,9 +97,9 @@ def cpu_ceiling(workers: int, n: int = 10_000_000) -> float:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m simassembly.bench_pool", description=__doc__.split("\n")[0])
     p.add_argument("--task", default="bread", help="the task (one) [bread]")
-    p.add_argument("--policy", default="oracle")
-    p.add_argument("--trials", type=int, default=20)
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--policy", default="oracle", help="policy of the timed trials [oracle]")
+    p.add_argument("--trials", type=int, default=20, help="trials per timing [20]")
+    p.add_argument("--repeats", type=int, default=3, help="timings of each setting, the median reported [3]")
     add_backend_arguments(p, default_workers=2)
     add_old_spelling(p, "--ray", "--backend ray", "backend", "store_const", const="ray")
     a = p.parse_args(argv)

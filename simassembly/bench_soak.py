@@ -60,8 +60,8 @@ def mjr_contexts_built() -> int:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m simassembly.bench_soak", description=__doc__.split("\n")[0])
-    p.add_argument("--trials", type=int, default=1000)
-    p.add_argument("--policy", default="twobytwo")
+    p.add_argument("--trials", type=int, default=1000, help="trials in the one process [1000]")
+    p.add_argument("--policy", default="twobytwo", help="policy of the trials [twobytwo]")
     add_task_argument(p, "tasks, taken in turn", default=("cup", "flower", "bread", "plug"))
     p.add_argument("--every", type=int, default=50, help="sample every N trials [50]")
     add_out_argument(p, "write the samples to this CSV file", old=("--csv",), type=Path, default=None)

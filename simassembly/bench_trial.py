@@ -97,8 +97,8 @@ def time_scans(task, seeds, baseline: bool = False) -> dict[str, list[float]]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m simassembly.bench_trial")
     p.add_argument("--task", default="bread", help="the task (one) [bread]")
-    p.add_argument("--trials", type=int, default=10)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trials", type=int, default=10, help="trials timed [10]")
+    p.add_argument("--seed", type=int, default=0, help="the first trial's seed [0]")
     p.add_argument("--policy", default="oracle", help="policy of the trials (default oracle: no camera scan)")
     p.add_argument("--no-scan", action="store_true", help="skip the separate camera-scan timing")
     p.add_argument("--baseline", action="store_true",

@@ -11,18 +11,26 @@ from pathlib import Path
 
 def git_commit(exclude: Path | None = None) -> str:
     """HEAD's sha of the checkout this code runs from, flagged when tracked files differ from it (outside
-    ``exclude``, the results folder itself); an installed wheel is "not a git checkout"."""
+    ``exclude``, the results folder itself, wherever it lies); an installed wheel is named by its version and
+    the digest of its files (:func:`package_digest`)."""
     try:
         here = Path(str(resources.files("simassembly")))  # git finds the checkout above it, if there is one
         root = subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=here, capture_output=True, text=True,
                               check=True).stdout.strip()
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
-        spec = ["--", "."] + ([f":(exclude){Path(exclude).resolve()}"] if exclude is not None else [])
+        spec = ["--", "."]
+        if exclude is not None and Path(exclude).resolve().is_relative_to(Path(root).resolve()):
+            spec.append(f":(exclude){Path(exclude).resolve()}")  # outside the checkout it cannot make it dirty
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", *spec], cwd=root, capture_output=True,
                                text=True, check=True).stdout.strip()
         return sha + (" (with uncommitted changes)" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
-        return "unknown (not a git checkout)"
+        from . import __version__
+
+        try:
+            return f"simassembly {__version__} (installed, not a git checkout; package sha256 {package_digest()[:16]})"
+        except OSError:
+            return f"simassembly {__version__} (installed, not a git checkout)"
 
 
 def package_digest() -> str:

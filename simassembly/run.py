@@ -131,6 +131,12 @@ def validate(a: argparse.Namespace) -> tuple[RunSpec, RunSettings, object]:
     if how.out and Path(how.out).is_dir():
         raise ConfigError(f"--out {how.out}: is a folder; give a file path, e.g. {Path(how.out) / 'results.json'}")
     video = dict(directory=a.video, camera=a.video_camera, size=a.video_size, fps=a.video_fps, wrist=a.video_wrist, msaa=a.video_msaa)
+    if a.video is None:  # a video flag that would do nothing is a mistake to say, not to ignore
+        given = [flag for flag, value, default in (("--video-camera", a.video_camera, "cam_left"), ("--video-size", a.video_size, "320x240"),
+                                                   ("--video-fps", a.video_fps, 20.0), ("--no-video-wrist", a.video_wrist, True),
+                                                   ("--video-msaa", a.video_msaa, 0)) if value != default]
+        if given:
+            raise ConfigError(f"{', '.join(given)}: set{'s' if len(given) == 1 else ''} up the videos, so it needs --video DIR")
     return spec, how, video_spec(video) if video.get("directory") else None
 
 

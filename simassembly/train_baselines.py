@@ -82,7 +82,7 @@ def _parser(choices: list[str]) -> argparse.ArgumentParser:
     p.add_argument("--policies", default="all", help=f"all, or some of: {', '.join(choices)}")
     p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"steps per checkpoint [{DEFAULT_STEPS}]")
     p.add_argument("--minutes", type=float, default=60.0, help="time cap per checkpoint [60]")
-    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--workers", type=int, default=2, help="trainings at once, one process each [2]")
     add_fresh_argument(p, "retrain existing checkpoints", old=("--force",))
     return p
 

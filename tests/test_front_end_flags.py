@@ -98,3 +98,27 @@ def test_trial_benchmark_names_a_bad_task_or_count(capsys):
     err = capsys.readouterr().err
     assert "'nosuchtask'" in err and "valid choices" in err
     assert main(["--trials", "0"]) == 2 and "--trials 0" in capsys.readouterr().err
+
+
+def test_every_flag_of_every_command_has_help(monkeypatch):
+    """``--help`` says what each flag does: each command's parser is built and read, without running it."""
+    import argparse
+    import importlib
+
+    from simassembly.__main__ import COMMANDS
+
+    class Built(Exception):
+        pass
+
+    missing = []
+
+    def read(parser: argparse.ArgumentParser, args=None, namespace=None):
+        parsers = [parser] + [p for a in parser._actions if isinstance(a, argparse._SubParsersAction) for p in a.choices.values()]
+        missing.extend((p.prog, a.option_strings) for p in parsers for a in p._actions if a.option_strings and a.help is None)
+        raise Built
+
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_args", read)
+    for module, _ in COMMANDS.values():
+        with pytest.raises(Built):
+            importlib.import_module(f"simassembly.{module}").main(["--help"])
+    assert missing == []

@@ -83,3 +83,10 @@ def test_cli_bad_video_flags_exit_2(tmp_path, capsys, flags, bad):
     if "--video-camera" in flags:
         assert "cam_left" in err and "cam_front" in err
     assert not (tmp_path / "v").exists()
+
+
+@pytest.mark.parametrize("flags", [["--video-size", "10x10x"], ["--video-fps", "5"], ["--no-video-wrist"], ["--video-msaa", "4"],
+                                   ["--video-camera", "cam_front"]])
+def test_a_video_flag_without_video_is_refused(capsys, flags):
+    assert run_main(["--task", "bread", "--trials", "1", "--policy", "oracle", *flags]) == 2
+    assert f"{flags[0]}: sets up the videos, so it needs --video DIR" in capsys.readouterr().err
