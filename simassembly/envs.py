@@ -25,8 +25,9 @@ every camera keeps its last seen cloud, zeros before it was ever seen, and its
 ``images=True``. Success is the suite's own: :func:`check_trial` (pads open wider
 than A's widest grasp and clear of A, A at rest, pose and predicate) passing at
 the end of every step for the task's ``settle_s`` of simulated time. Reward 1.0
-and termination then; truncated after ``max_steps`` (also registered as
-``max_episode_steps``, so the standard ``TimeLimit`` wrapper applies).
+and termination then; an object that leaves the workspace (off the table, :func:`left_workspace`) or physics
+that goes unstable also terminates the episode (``info["failure"]``); truncated after ``max_steps`` (also
+registered as ``max_episode_steps``, so the standard ``TimeLimit`` wrapper applies); never both.
 
 Both scan with the shared default sensor (``sim/sensor.py``, ``DEFAULT_SENSOR``: the same as ``run`` and
 ``run_trial``); ``sensor="ideal"`` (any preset) and ``sensor_noise_scale=K`` choose another. The joint level's
@@ -181,6 +182,23 @@ def _new_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Rend
     except Exception as exc:  # no OpenGL context: the machine's fault, not the agent's
         raise InfrastructureError(f"the offscreen renderer cannot start ({type(exc).__name__}: {exc}); "
                                   "check MUJOCO_GL (egl, osmesa or glfw)") from exc
+
+
+#: How far an object may stray beyond the table's edges, and below its top, before the episode ends [m].
+WORKSPACE_MARGIN_M = 0.25
+
+
+def left_workspace(scene) -> str | None:
+    """``"A"`` or ``"B"`` when that object's origin is more than :data:`WORKSPACE_MARGIN_M` outside the table's
+    extent or below its top (off the table, on the floor), else None."""
+    from .sim.scene import TABLE_TOP_Z, TABLE_X, TABLE_Y
+
+    m = WORKSPACE_MARGIN_M
+    for name, T in (("A", scene.pose_a()), ("B", scene.pose_b())):
+        x, y, z = T[:3, 3]
+        if not (TABLE_X[0] - m <= x <= TABLE_X[1] + m and TABLE_Y[0] - m <= y <= TABLE_Y[1] + m and z >= TABLE_TOP_Z - m):
+            return name
+    return None
 
 
 def _sensor(name: str, noise_scale: float):
@@ -375,6 +393,11 @@ class JointAssemblyEnv(gym.Env):
             info = {"unstable": unstable, "failure": "unstable", "is_success": False,
                     "t_err_mm": float("nan"), "r_err_deg": float("nan")}
             return self._zero_obs(), (-1.0 if self.reward_kind == "dense" else 0.0), True, False, info
+        gone = left_workspace(s)
+        if gone is not None:  # knocked off the table or flung away: nothing a policy does can assemble it now
+            info = {"unstable": None, "failure": "left_workspace", "left_workspace": gone, "is_success": False,
+                    "check_passing": False, "t_err_mm": float("nan"), "r_err_deg": float("nan")}
+            return self._obs(), (-1.0 if self.reward_kind == "dense" else 0.0), True, False, info
         chk = check_trial(s, self._grasp_width)
         now = float(s.data.time)
         if chk.success:
@@ -410,8 +433,9 @@ def register_all() -> None:
     for name in task_names():
         cap = name.capitalize()
         if f"simassembly/{cap}-v0" not in gym.registry:
-            gym.register(id=f"simassembly/{cap}-v0", entry_point=PoseAssemblyEnv, kwargs={"task": name},
-                         max_episode_steps=1)
+            # no time limit: the episode terminates itself after its one step, and a TimeLimit of 1 would also
+            # truncate it (terminated and truncated are never both true)
+            gym.register(id=f"simassembly/{cap}-v0", entry_point=PoseAssemblyEnv, kwargs={"task": name})
         if f"simassembly/{cap}Joint-v0" not in gym.registry:
             gym.register(id=f"simassembly/{cap}Joint-v0", entry_point=JointAssemblyEnv, kwargs={"task": name},
                          max_episode_steps=JOINT_MAX_STEPS)

@@ -34,6 +34,15 @@ def test_check_env(env_id):
 
 
 @pytest.mark.slow
+def test_a_pose_episode_terminates_and_is_not_also_truncated():
+    env = gym.make("simassembly/Cup-v0", n_points=32, sensor="ideal")  # with gym.make's wrappers
+    env.reset(seed=0)
+    _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+    assert terminated and not truncated
+    env.close()
+
+
+@pytest.mark.slow
 def test_pose_env_with_true_poses_succeeds_and_seeding_repeats():
     env = gym.make("simassembly/Bread-v0", n_points=128).unwrapped
     obs1, info1 = env.reset(seed=5)
@@ -103,4 +112,21 @@ def test_joint_success_needs_release_and_settling():
             break
     assert info["is_success"] and reward == 1.0
     assert steps * env.control_period >= env.task.success.settle_time  # the full check held for settle_s first
+    env.close()
+
+
+@pytest.mark.slow
+def test_an_object_off_the_table_ends_the_joint_episode():
+    """A knocked off the table: the next step terminates with left_workspace instead of running on."""
+    from simassembly.envs import left_workspace
+
+    env = JointAssemblyEnv("cup", n_points=32)
+    env.reset(seed=0)
+    s = env.unwrapped._setup.scene
+    assert left_workspace(s) is None
+    s.data.qpos[s.a_qpos_adr:s.a_qpos_adr + 3] = [0.3, 0.0, -0.6]  # on the floor, below the table
+    hold = np.concatenate([s.data.qpos[s.robot_ids.arm_qpos_adr], [0.0]]).astype(np.float32)
+    _, reward, terminated, truncated, info = env.step(hold)
+    assert terminated and not truncated and info["failure"] == "left_workspace" and info["left_workspace"] == "A"
+    assert reward == 0.0 and not info["is_success"]
     env.close()
