@@ -2,8 +2,9 @@
 
     python -m simassembly.scene --task bread --seed 3 --out DIR
 
-writes ``DIR/scene.xml`` with its meshes beside it; it loads on its own
-(``python -m mujoco.viewer --mjcf DIR/scene.xml``). ``DIR`` must be absent or empty, or
+writes ``DIR/scene.xml`` with its meshes beside it and the keyframe ``trial_start`` (the arm, the gripper and the
+objects as the trial starts); it loads on its own (``python -m mujoco.viewer --mjcf DIR/scene.xml``, then load
+the key). ``DIR`` must be absent or empty, or
 ``--fresh`` is needed: nothing is overwritten by accident.
 """
 

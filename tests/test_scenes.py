@@ -50,3 +50,8 @@ def test_export_is_self_contained(tmp_path):
     (tmp_path / "out").rename(moved)  # nothing outside the folder is needed
     m = mujoco.MjModel.from_xml_path(str(moved / path.name))
     assert m.nbody == scene.model.nbody and m.ngeom == scene.model.ngeom
+    # the keyframe is the trial's start: the arm at home, the objects where the trial placed them
+    assert m.nkey == 1 and mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_KEY, 0) == "trial_start"
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    assert np.allclose(d.qpos, scene.data.qpos, atol=1e-9) and np.allclose(d.ctrl, scene.data.ctrl, atol=1e-9)

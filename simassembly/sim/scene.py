@@ -205,12 +205,22 @@ def build_trial_scene(task: TaskSpec, shape_seed: int, rng: np.random.Generator)
 
 
 # ----------------------------------------------------------------------------- export
+#: The exported scene's keyframe: the state ``scene.data`` held at export (a built trial: its start).
+START_KEY = "trial_start"
+
+
 def export_scene(scene: Scene, out_dir: Path) -> Path:
-    """Write ``out_dir/scene.xml`` with every mesh beside it (robot meshes copied, object meshes as OBJ)."""
+    """Write ``out_dir/scene.xml`` with every mesh beside it (robot meshes copied, object meshes as OBJ) and the
+    keyframe :data:`START_KEY` of the scene's state (arm, gripper and objects as placed; ``mj_resetDataKeyframe``
+    or the viewer's key list load it)."""
     out_dir = Path(out_dir)
     mesh_dir = out_dir / "meshes"
     mesh_dir.mkdir(parents=True, exist_ok=True)
     spec = scene.spec.copy()
+    for key in list(spec.keys):
+        spec.delete(key)
+    spec.add_key(name=START_KEY, time=0.0, qpos=scene.data.qpos.tolist(), qvel=scene.data.qvel.tolist(),
+                 act=scene.data.act.tolist(), ctrl=scene.data.ctrl.tolist())
     src_root = Path(spec.meshdir)
     for mesh in spec.meshes:
         if mesh.file:
