@@ -61,7 +61,8 @@ def test_unknown_task_and_registered_time_limits():
     with pytest.raises(ConfigError, match="unknown task 'nope'"):
         PoseAssemblyEnv("nope")
     for env_id in env_ids():
-        assert gym.spec(env_id).max_episode_steps == (JOINT_MAX_STEPS if "Joint" in env_id else 1)
+        # the pose envs end their one-step episodes themselves: no TimeLimit that would also truncate them
+        assert gym.spec(env_id).max_episode_steps == (JOINT_MAX_STEPS if "Joint" in env_id else None)
     env = gym.make("simassembly/CupJoint-v0")  # a bad kwarg through gym.make is refused the same way
     assert env.spec.max_episode_steps == JOINT_MAX_STEPS
     env.close()
