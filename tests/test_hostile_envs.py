@@ -165,4 +165,5 @@ def test_an_object_hidden_from_every_camera_keeps_its_last_cloud(joint_env):
     obs, reward, terminated, truncated, info = env.step(hold)  # no exception out of step()
     assert env.observation_space.contains(obs)
     assert obs["visible_a"] == 0 and obs["visible_b"] == 1 and np.array_equal(obs["cloud_a"], seen)
-    assert reward == 0.0 and not terminated and not info["is_success"]
+    # 50 m away is out of the workspace: the episode ends there, with the last observation still well formed
+    assert reward == 0.0 and terminated and not truncated and info["failure"] == "left_workspace" and not info["is_success"]
