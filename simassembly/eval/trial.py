@@ -122,12 +122,13 @@ def ground_truth(scene: Scene) -> GroundTruth:
 
 
 def _call_policy(what: str, fn: Callable[[], object]) -> object:
-    """Run a policy's method; whatever goes wrong inside it is the policy's failure (:class:`PolicyError`)."""
+    """Run a policy's method; whatever goes wrong inside it is the policy's failure (:class:`PolicyError`), a
+    ``sys.exit`` included (it must not end the run as if it had passed). Only Ctrl-C goes through."""
     try:
         return fn()
-    except PolicyError:
+    except (PolicyError, KeyboardInterrupt):
         raise
-    except Exception as exc:
+    except BaseException as exc:
         raise PolicyError(f"{what} raised {type(exc).__name__}: {exc}") from exc
 
 

@@ -208,9 +208,9 @@ def make_policy(spec: str, task: str | None = None, options: Mapping[str, object
     _check_options(factory, opts, spec)
     try:
         policy = factory(task=task, **dict(opts))
-    except ConfigError:
+    except (ConfigError, KeyboardInterrupt):
         raise
-    except Exception as exc:  # the user's factory failed: say which, and how
+    except BaseException as exc:  # the user's factory failed (a sys.exit too: it must not end the run as a pass)
         raise ConfigError(f"policy {spec!r}: its factory raised {type(exc).__name__}: {exc}") from exc
     if not isinstance(policy, Policy):
         raise ConfigError(f"policy {spec!r}: the factory returned a {type(policy).__name__}, not a simassembly.policies.Policy "
