@@ -192,7 +192,7 @@ def test_run_flag_and_resume_key(tmp_path, capsys):
     path = tmp_path / "r.json"
     for task, applies in (("plug", True), ("cup", False)):
         on, off = RunSpec(task=task, policy="oracle"), RunSpec(task=task, policy="oracle", outline_refinement=False)
-        write_json_atomic(path, summarize(on, []))
+        write_json_atomic(path, summarize(on, [], _task_of(on).sha256))
         assert json.loads(path.read_text())["config"]["outline_refinement"] is True
         assert load_results(path, on, _task_of(on)) == []
         old = json.loads(path.read_text())

@@ -121,7 +121,7 @@ def test_results_files_are_standard_json(tmp_path):
     task = get_task("bread")
     cfg = RunSpec(task="bread", policy="oracle", trials=1)
     out = tmp_path / "r.json"
-    write_json_atomic(out, summarize(cfg, [failed_result(task, "oracle", 0, "test", "internal_error", "x")], None))
+    write_json_atomic(out, summarize(cfg, [failed_result(task, "oracle", 0, "test", "internal_error", "x")], task.sha256))
     data = _no_nan(out.read_text())
     assert data["trials"][0]["t_err_mm"] is None
 

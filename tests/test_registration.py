@@ -198,7 +198,7 @@ def test_resume_refuses_realistic_trials_of_an_older_pipeline_and_keeps_ideal_on
 
     realistic, ideal = RunSpec(task="cup", policy="oracle", sensor="realistic"), RunSpec(task="cup", policy="oracle", sensor="ideal")
     path = tmp_path / "r.json"
-    write_json_atomic(path, summarize(realistic, []))
+    write_json_atomic(path, summarize(realistic, [], _task_of(realistic).sha256))
     assert json.loads(path.read_text())["perception"] == f"v{PERCEPTION_VERSION}"
     assert load_results(path, realistic, _task_of(realistic)) == []
     old = json.loads(path.read_text())
@@ -206,7 +206,7 @@ def test_resume_refuses_realistic_trials_of_an_older_pipeline_and_keeps_ideal_on
     path.write_text(json.dumps(old))
     with pytest.raises(ConfigError, match=f"'perception': 'v1'.*'perception': 'v{PERCEPTION_VERSION}'"):
         load_results(path, realistic, _task_of(realistic))
-    write_json_atomic(path, summarize(ideal, []))
+    write_json_atomic(path, summarize(ideal, [], _task_of(ideal).sha256))
     old = json.loads(path.read_text())
     assert old.pop("perception") == "exact"
     path.write_text(json.dumps(old))

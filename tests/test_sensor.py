@@ -474,7 +474,7 @@ def test_resume_refuses_a_file_of_another_sensor(tmp_path):
         return RunSpec(task="cup", policy="oracle", **kw)
 
     path = tmp_path / "r.json"
-    write_json_atomic(path, summarize(spec(sensor="realistic"), []))  # a results file of schema 1
+    write_json_atomic(path, summarize(spec(sensor="realistic"), [], cup.sha256))  # a results file of schema 1
     assert load_results(path, spec(sensor="realistic"), cup) == []
     with pytest.raises(ConfigError, match="sensor: 'realistic' in the file, 'ideal' now"):
         load_results(path, spec(sensor="ideal"), cup)

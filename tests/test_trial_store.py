@@ -135,3 +135,34 @@ def test_a_run_writes_a_store_that_resumes_and_its_identity_is_the_specs(tmp_pat
     assert run_main(["--task", "bread", "--policy", "oracle", "--trials", "1", "--sensor", "ideal", "--out", str(path)]) == 2
     assert run_main(["--task", "bread", "--policy", "oracle", "--trials", "1", "--out", str(path), "--resume"]) == 2  # realistic
     assert json.loads(path.read_text()) == raw  # both refusals left the file alone
+
+
+@pytest.mark.parametrize(("edit", "needle"), [
+    (lambda t: t.update(seed=1), "draws shape"),  # relabelled to another seed: seed and shape no longer agree
+    (lambda t: t.update(shape_seed=999_999), "shape_seed 999999"),
+    (lambda t: t.update(success=True, failure=None, stage="assembled", t_err_mm=500.0, r_err_deg=0.0), "beyond the task's tolerance"),
+    (lambda t: t.update(success=True, failure=None, stage="assembled", t_err_mm=None, r_err_deg=None), "beyond the task's tolerance"),
+])
+def test_a_trial_the_run_could_not_have_measured_is_refused(tmp_path, edit, needle):
+    spec = RunSpec(task="bread", policy="oracle", sensor="ideal", trials=3)
+    path = tmp_path / "r.json"
+    _v1_run_file(path, spec, [0])
+    doc = json.loads(path.read_text())
+    edit(doc["trials"][0])
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ConfigError, match=needle):
+        load_results(path, spec, get_task("bread"))
+
+
+def test_a_null_digest_or_fingerprint_in_an_old_file_is_not_taken_on_trust(tmp_path):
+    spec = RunSpec(task="bread", policy="oracle", sensor="ideal", trials=2)
+    path = tmp_path / "r.json"
+    _v1_run_file(path, spec, [0], task_file_sha256=None)
+    with pytest.raises(ConfigError, match="task_file_sha256: None in the file"):
+        load_results(path, spec, get_task("bread"))
+    _v1_run_file(path, spec, [0], policy_fingerprint=None)
+    with pytest.raises(ConfigError, match="policy_fingerprint: None in the file, 'sha-of-the-checkpoint' now"):
+        load_results(path, spec, get_task("bread"), "sha-of-the-checkpoint")
+    _v1_run_file(path, spec, [0], policy_fingerprint=7)  # not even a string: refused, not a traceback
+    with pytest.raises(ConfigError, match="policy_fingerprint: 7 in the file"):
+        load_results(path, spec, get_task("bread"), "sha-of-the-checkpoint")

@@ -185,9 +185,8 @@ def run_file_v1(spec: RunSpec, identity: Mapping[str, object]) -> Callable[[dict
             old["sensor_sha256"] = None  # another sensor: its digest was never recorded
         if "outline_refinement" in identity:
             old["outline_refinement"] = cfg.get("outline_refinement", False)
-        for key in ("task_file_sha256", "policy_fingerprint"):
-            if raw.get(key):  # unrecorded: not held against the file
-                old[key] = raw[key]
+        for key in ("task_file_sha256", "policy_fingerprint"):  # as recorded: a null one is not taken on trust
+            old[key] = raw.get(key)
         old["versions"]["perception"] = raw.get("perception", "exact" if old["sensor"] == "ideal" else "v1")
         if identity["versions"]["perception"] == "exact":  # the ideal sensor's clouds are the same in every version
             old["versions"]["perception"] = "exact"
@@ -196,9 +195,10 @@ def run_file_v1(spec: RunSpec, identity: Mapping[str, object]) -> Callable[[dict
     return migrate
 
 
-def check_run_seeds(store, spec: RunSpec) -> None:
+def check_run_seeds(store, spec: RunSpec, task: TaskSpec | None = None) -> None:
     """Refuse a results file of another base seed, or holding a trial of another task or policy, or outside
-    ``spec``'s seeds."""
+    ``spec``'s seeds; with ``task``, also a trial the run could not have measured: a shape seed that is not the
+    one its seed draws on the split, or a success whose final error exceeds the task's tolerance."""
     old_seed = store.stored.get("seed")
     if old_seed is not None and old_seed != spec.seed:
         raise ConfigError(f"--resume: {str(store.path)!r} belongs to another run (seed: {old_seed!r} in the file, "
@@ -210,6 +210,26 @@ def check_run_seeds(store, spec: RunSpec) -> None:
         if rec["seed"] not in spec.seeds:
             raise ConfigError(f"--resume: {str(store.path)!r} holds seed {rec['seed']}, outside this run's seeds "
                               f"{spec.seed}..{spec.seed + spec.trials - 1}; use --trials >= {rec['seed'] - spec.seed + 1}")
+        if task is not None:
+            _check_measurable(store, rec, spec, task)
+
+
+def _check_measurable(store, rec: dict, spec: RunSpec, task: TaskSpec) -> None:
+    from .trial import trial_shape_seed
+
+    where = f"--resume: {str(store.path)!r}: seed {rec['seed']}"
+    want = trial_shape_seed(task, rec["seed"], spec.split)
+    if rec["shape_seed"] != want:
+        raise ConfigError(f"{where} has shape_seed {rec['shape_seed']}, but that seed draws shape {want} on the "
+                          f"{spec.split} split: the file was not written by this run; start a new --out file")
+    tol_mm, tol_deg = 1000 * task.success.max_translation, math.degrees(task.success.max_rotation)
+    if rec["success"] and not (_finite_le(rec.get("t_err_mm"), tol_mm) and _finite_le(rec.get("r_err_deg"), tol_deg)):
+        raise ConfigError(f"{where} is a success with a final error of {rec.get('t_err_mm')} mm, {rec.get('r_err_deg')} deg, "
+                          f"beyond the task's tolerance ({tol_mm:g} mm, {tol_deg:g} deg): not a trial this run measured")
+
+
+def _finite_le(value: object, limit: float) -> bool:
+    return _is_number(value) and float(value) <= limit + 1e-9
 
 
 def open_run_store(path: Path, spec: RunSpec, task: TaskSpec, fingerprint: str | None, resume: bool = True,
@@ -226,7 +246,7 @@ def open_run_store(path: Path, spec: RunSpec, task: TaskSpec, fingerprint: str |
     store = TrialStore.open(path, identity, decode=decode_trial, fresh=not resume, what="--out", lock=lock,
                             migrate_v1=run_file_v1(spec, identity))
     try:
-        check_run_seeds(store, spec)
+        check_run_seeds(store, spec, task)
     except ConfigError:
         store.close()
         raise
