@@ -15,7 +15,7 @@ from simassembly.__main__ import COMMANDS
 from simassembly.__main__ import main as command_main
 from simassembly.errors import ConfigError
 from simassembly.eval import runner
-from simassembly.eval.trial import TrialResult
+from simassembly.eval.trial import TrialResult, trial_shape_seed
 from simassembly.policies import Policy, PosePrediction, make_policy
 
 REPO = Path(__file__).resolve().parents[1]
@@ -46,7 +46,8 @@ def fake_trials(monkeypatch):
         key = (job.spec.policy, job.spec.policy_options, job.task.name)
         used.append((job.seed, policies.get(key), job.spec.sensor))
         ok = job.seed % 2 == 0
-        return TrialResult(job.task.name, job.spec.policy, job.seed, 0, ok, None if ok else "missed_grasp", "", 0.0, 0.0,
+        shape = trial_shape_seed(job.task, job.seed, job.spec.split)  # what a real trial of the seed records
+        return TrialResult(job.task.name, job.spec.policy, job.seed, shape, ok, None if ok else "missed_grasp", "", 0.0, 0.0,
                            stage="assembled" if ok else "none")
 
     monkeypatch.setattr(runner, "run_job", fake)
