@@ -317,6 +317,7 @@ def _shear_pose() -> np.ndarray:
     (_RaisingPolicy(), "ran out of memory"),
     (_BareArraysPolicy(), "not a PosePrediction"),
 ], ids=["nan", "shear", "predict-raises", "bare-arrays"])
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_bad_prediction_ends_the_trial_as_policy_error(policy, expected):
     r = run_trial(get_task("bread"), policy, seed=0)
     assert not r.success

@@ -267,6 +267,7 @@ def test_loss_zero_at_truth_symmetric_and_finite_gradients(gen):
             assert torch.isfinite(Rp.grad).all() and torch.isfinite(op.grad).all()
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_tiny_model_overfits(gen):
     torch.manual_seed(0)
     cfg = TwoStepConfig.tiny()

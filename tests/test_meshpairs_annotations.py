@@ -121,6 +121,7 @@ def test_a_pocketed_block_is_cut_into_exact_convex_pieces():
     (lambda: trimesh.creation.box((0.03, 0.02, 0.01)), False, 4),  # three half turns
     (lambda: trimesh.creation.cylinder(0.02, 0.01, sections=6), False, 12),  # hexagonal prism: 6-fold + 6 flips
 ])
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_symmetry_of_primitives(mesh, continuous, n_discrete):
     d = detect_symmetry(mesh())
     assert (d.continuous is continuous) and len(d.rotations) == n_discrete, d.describe()
@@ -146,6 +147,7 @@ def test_a_given_symmetry_is_checked_against_the_mesh():
 
 
 # ----------------------------------------------------------------------------- insertion axis
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 @pytest.mark.parametrize("build", [jar_and_lid, ring_and_post, tile_and_recess])
 def test_insertion_axis_of_each_fixture_is_straight_down(build):
     a, b = build()

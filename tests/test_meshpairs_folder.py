@@ -32,6 +32,7 @@ def cache(tmp_path_factory, monkeypatch):
     pytest.param(("partA_new.ply", "partB_new.ply"), marks=pytest.mark.slow),
     pytest.param(("partA.glb", "partB.glb"), marks=pytest.mark.slow),
 ])
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_a_pair_folder_loads_in_every_format(tmp_path, names):
     tile, base = tile_and_recess()
     folder = write_pair(tmp_path / "tile", tile, base, names=names)

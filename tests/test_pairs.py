@@ -56,6 +56,7 @@ def _distance_to_pieces(points: np.ndarray, pieces) -> np.ndarray:
 # ----------------------------------------------------------------------- geometry
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 @pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("task", TASKS)
 def test_meshes_and_convex_pieces(task, seed):

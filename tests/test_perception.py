@@ -53,6 +53,7 @@ def test_surface_distance_is_exact_on_a_box():
     np.testing.assert_allclose(Surface(box).distance(points), [0.0, 0.0, 0.03, 0.03, 0.02, np.hypot(0.01, 0.01)], atol=1e-12)
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 @pytest.mark.parametrize("task", task_names())
 def test_clouds_lie_on_the_true_surfaces(task):
     cloud_a, cloud_b, surface_a, surface_b = _scan(task)
@@ -103,6 +104,7 @@ def _same_clouds(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarr
     return all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 @pytest.mark.parametrize("task", task_names())
 def test_scans_of_consecutive_scenes_equal_a_fresh_renderer(task):
     """A new model after another of its task reuses the context, re-uploads only meshes the robot does not
@@ -158,6 +160,7 @@ def test_one_pass_images_equal_mujoco_renderer():
     assert ours.hidden > 0 and elsewhere_differs
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_a_stale_mesh_slot_changes_the_clouds(monkeypatch):
     """Negative control: if the context kept the previous scene's pair meshes, the clouds would differ."""
     first, second = _scene("cup", 0), _scene("cup", 1)
@@ -179,6 +182,7 @@ def test_same_meshes_finds_the_meshes_that_differ():
     assert offscreen.same_meshes(a, a).all()
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_a_noisy_sensor_gets_the_whole_image():
     """A sensor that reads neighbouring pixels (sensor.py) must see every geom: nothing is skipped."""
     scene = _scene("plug", 0)
@@ -237,6 +241,7 @@ def _rss_mb() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_one_context_serves_many_models_without_growing():
     """200 new models (a fresh mesh each): one MjrContext, one mesh upload per model, the process's memory flat
     from the 20th model to the 200th; releasing frees the context and the next render makes a new one."""

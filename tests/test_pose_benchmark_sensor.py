@@ -18,6 +18,7 @@ def test_each_sensor_has_its_own_cache_file(tmp_path):
     assert real.parent == tmp_path and "/" not in real.name[len("cup_test_"):]
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_clouds_of_another_sensor_are_rebuilt_not_reused(tmp_path):
     ideal = pose_benchmark.held_out_data("bread", 1, tmp_path)
     assert str(ideal["sensor"]) == "ideal"

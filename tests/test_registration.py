@@ -148,6 +148,7 @@ def test_a_scene_camera_is_refined_to_within_a_millimetre_at_the_objects(plug_se
         assert np.linalg.norm(refined - probe, axis=1).max() < np.linalg.norm(believed - probe, axis=1).max()
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_refinement_leaves_the_ideal_sensor_exact_and_changes_a_miscalibrated_scan(plug_setup):
     s = plug_setup.scene
     for a, b in zip(scan_clouds(s, CameraConfig(), scan_rng(3)), scan_clouds(s, CameraConfig(registration=None), scan_rng(3)),
@@ -168,6 +169,7 @@ def test_refinement_leaves_the_ideal_sensor_exact_and_changes_a_miscalibrated_sc
         assert shift_r < 1.5e-3 < shift_u
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_a_scan_does_not_depend_on_the_scenes_scanned_before(monkeypatch):
     """The workcell's reference surface is kept per cell; a scene must get the same clouds whether the process built
     that surface for it or for an earlier scene of the same cell (whose arm settled a hair differently)."""

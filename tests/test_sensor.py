@@ -393,6 +393,7 @@ def test_ideal_clouds_are_bit_identical_to_the_plain_render(monkeypatch):
         assert np.array_equal(a, b)
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_realistic_scan_is_seeded_and_the_filter_keeps_points_near_the_surface():
     setup = _scene("cup")
     scene = setup.scene
@@ -489,6 +490,7 @@ def test_resume_refuses_a_file_of_another_sensor(tmp_path):
         load_results(path, spec(), cup)  # the default is realistic
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_dataset_camera_clouds_use_the_sensor(tmp_path, capsys):
     from simassembly import dataset
     from simassembly.eval.datasets import build_dataset

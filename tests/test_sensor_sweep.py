@@ -233,6 +233,7 @@ def _sweep(cfg):
         close(states)
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_fake_sweep_writes_rows_summary_and_resumes(tmp_path, fake_trials, monkeypatch):
     out = tmp_path / "curves"
     cfg = _cfg(out, policy="oracle", scales=(0.0, 0.5, 2.0), trials=4)

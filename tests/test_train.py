@@ -216,6 +216,7 @@ def test_resume_loads_weights_only_and_refuses_a_crafted_file(data_dir, tmp_path
     assert not (tmp_path / "pwned").exists()
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_the_card_names_the_sensor_that_scanned_the_camera_clouds(tmp_path):
     d = tmp_path / "sensor_data"
     d.mkdir()
@@ -235,6 +236,7 @@ def test_the_ideal_dataset_card_says_ideal(data_dir, tmp_path):
     assert "depth-sensor model `ideal`" in (tmp_path / "i.md").read_text()
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_scans_per_shape_are_the_single_scan_builds_of_consecutive_seeds(tmp_path):
     """K scans per shape: sample k of a shape is the one sample a build with seed + k gives, shapes in a row;
     training then holds out every scan of its held-out shapes, so no held-out shape is trained on."""
@@ -268,6 +270,7 @@ def test_dataset_cli_rejects_zero_scans_with_exit_2(tmp_path, capsys):
     assert "--scans 0" in capsys.readouterr().err and not list(tmp_path.iterdir())
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_several_data_folders_mix_and_hold_out_the_same_shapes_in_each(data_dir, tmp_path, capsys):
     """--data twice: the exact render's clouds and a noisy sensor's in one training set. A held-out shape is held
     out in every folder (the folders may cover different shapes), and the card names both sensors and folders."""

@@ -64,6 +64,7 @@ def test_missing_and_corrupt_checkpoints(tmp_path):
         make_policy("twobytwo")
 
 
+@pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
 def test_policy_modules_do_not_import_the_simulator():
     code = ("import sys, simassembly.policies.learned, simassembly.learning.twostep; "
             "bad = [m for m in ('mujoco', 'simassembly.sim.scene', 'simassembly.eval.trial') if m in sys.modules]; "
