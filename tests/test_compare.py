@@ -28,16 +28,9 @@ def _fake_result(job):
 
 
 @pytest.fixture
-def fake_trials(monkeypatch):
+def fake_trials(fake_run_job, monkeypatch):
     """Every trial through the pool's run_job (one process: --workers 1) is a cheap fake; returns the jobs run."""
-    ran = []
-
-    def fake(job, policies, on_tick=None):
-        ran.append(job)
-        return _fake_result(job)
-
-    monkeypatch.setattr(runner, "run_job", fake)
-    return ran
+    return fake_run_job(_fake_result)
 
 
 FAST = ["--task", "cup", "--policies", "oracle", "--no-pose", "--workers", "1"]

@@ -214,15 +214,8 @@ def _fake_result(job):
 
 
 @pytest.fixture
-def fake_trials(monkeypatch):
-    ran = []
-
-    def fake(job, policies, on_tick=None):
-        ran.append(job)
-        return _fake_result(job)
-
-    monkeypatch.setattr(runner, "run_job", fake)
-    return ran
+def fake_trials(fake_run_job, monkeypatch):
+    return fake_run_job(_fake_result)
 
 
 def _sweep(cfg):

@@ -176,16 +176,9 @@ def _fake_result(job):
 
 
 @pytest.fixture
-def fake_trials(monkeypatch):
-    ran = []
-
-    def fake(job, policies, on_tick=None):
-        ran.append(job)
-        return _fake_result(job)
-
-    monkeypatch.setattr(runner, "run_job", fake)
+def fake_trials(fake_run_job, monkeypatch):
     monkeypatch.setattr(sweep_lib, "plot_task", lambda *a: None)  # the plot is the slow test's
-    return ran
+    return fake_run_job(_fake_result)
 
 
 def test_fake_sweep_stores_every_trial_and_resumes(tmp_path, fake_trials):

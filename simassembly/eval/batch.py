@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from ..tasks import TaskSpec
 from .runner import TrialJob, TrialPool
 from .spec import RunSpec
-from .store import Record, TrialStore
+from .store import Record, TrialStore, cell_key
 from .trial import TrialResult
 
 
@@ -75,13 +75,9 @@ class Batch:
         seeds costs nothing up front)."""
         if self.store is None:
             return 0
-        cells = {tuple(_key(c.record.get(a)) for a in self.store.axes) for c in self.cells}
-        return sum(rec["seed"] in self.spec.seeds and tuple(_key(rec.get(a)) for a in self.store.axes) in cells
-                   for rec in self.store.records)
-
-
-def _key(v: object) -> object:
-    return tuple(_key(x) for x in v) if isinstance(v, (list, tuple)) else v
+        axes = self.store.axes
+        cells = {cell_key(c.record, axes) for c in self.cells}
+        return sum(rec["seed"] in self.spec.seeds and cell_key(rec, axes) in cells for rec in self.store.records)
 
 
 OnResult = Callable[[Batch, Cell, TrialResult], None]

@@ -38,13 +38,18 @@ Record = dict  # one trial as JSON values: at least "seed", and a value for ever
 Decode = Callable[[object, str], Record]  # (raw record, where) -> the record, validated; ConfigError names a bad one
 
 
+def cell_key(cell: Mapping[str, object], axes: Sequence[str]) -> tuple:
+    """A record's (or a batch cell's) values on ``axes``, hashable: where it lies in a store's grid."""
+    return tuple(_hashable(cell.get(a)) for a in axes)
+
+
 def record_key(record: Mapping[str, object], axes: Sequence[str]) -> tuple:
     """What one record is: its value on every axis, then its seed."""
-    return (*(_hashable(record.get(a)) for a in axes), record["seed"])
+    return (*cell_key(record, axes), record["seed"])
 
 
 def _hashable(v: object) -> object:
-    return tuple(_hashable(x) for x in v) if isinstance(v, list) else v
+    return tuple(_hashable(x) for x in v) if isinstance(v, (list, tuple)) else v
 
 
 class TrialStore:
@@ -121,7 +126,7 @@ class TrialStore:
         self._records = {k: r for k, r in self._records.items() if keep(r)}
 
     def get(self, seed: int, **cell: object) -> Record | None:
-        return self._records.get((*(_hashable(cell.get(a)) for a in self.axes), seed))
+        return self._records.get((*cell_key(cell, self.axes), seed))
 
     def __contains__(self, key: tuple) -> bool:
         return key in self._records
