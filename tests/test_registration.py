@@ -131,6 +131,7 @@ def test_the_reference_holds_no_object_geom(plug_setup):
     assert {"table", "wall"} <= names
 
 
+@pytest.mark.slow
 def test_a_scene_camera_is_refined_to_within_a_millimetre_at_the_objects(plug_setup):
     s = plug_setup.scene
     scanner = Scanner(s, CameraConfig(sensor=REALISTIC))

@@ -319,6 +319,7 @@ def test_a_bad_prediction_is_a_policy_error_at_the_client(kind, needle):
         remote.close()
 
 
+@pytest.mark.slow
 def test_a_slow_server_times_out_then_recovers():
     with serving(SeededPolicy(delay_s="0.5")) as spec:
         remote = make_policy(spec, task="cup", options={"timeout_s": "0.1"})
@@ -333,6 +334,7 @@ def test_a_slow_server_times_out_then_recovers():
 
 
 # ----------------------------------------------------------------------------- dropped servers
+@pytest.mark.slow
 def test_a_killed_server_makes_predict_fail_after_bounded_retries():
     with serve_process("--policy", SEEDED_SPEC) as (proc, port):
         remote = make_policy(f"remote://127.0.0.1:{port}", task="cup", options={"retries": "2"})

@@ -386,6 +386,7 @@ def _linked_video(driver) -> list:
         "v.src = document.querySelector('td.media a').href;")
 
 
+@pytest.mark.slow
 def test_browser_renders_summary_rows_thumbnails_and_chart(browser, tmp_path):
     vids = tmp_path / "vids"
     _tiny_videos(vids, "plug", "twobytwo", [0, 1, 2])
@@ -405,6 +406,7 @@ def test_browser_renders_summary_rows_thumbnails_and_chart(browser, tmp_path):
     assert browser.execute_script("return document.querySelectorAll('script').length") == 0
 
 
+@pytest.mark.slow
 def test_browser_sees_a_broken_thumbnail_as_broken(browser, tmp_path):
     """The image check can fail: a thumbnail whose file is gone is not complete with a width."""
     vids = tmp_path / "vids"

@@ -429,6 +429,7 @@ def test_real_presets_render_at_their_cameras_resolution():
         perception.render_size(CameraConfig(width=640, height=480, sensor=REALISTIC), model)
 
 
+@pytest.mark.slow
 def test_a_plugs_pins_survive_the_realistic_camera():
     """The plug's pins (2 mm thick, 17 mm above the table) are its only front/back cue; with pixels of the scan's
     4.3 mrad the edge effects erased them, at the camera's resolution a share of them stays."""

@@ -98,10 +98,12 @@ def points_in_envelope(points_tcp: np.ndarray, width: float, margin: float = 0.0
     """(N,) bool: which points (TCP frame [m]) the gripper around a ``width`` grasp could touch (boxes grown by
     ``margin``)."""
     p = np.asarray(points_tcp, float).reshape(-1, 3)
-    hit = np.zeros(len(p), bool)
-    for lo, hi in envelope_boxes(width):
-        hit |= np.all((p >= lo - margin) & (p <= hi + margin), axis=1)
-    return hit
+    boxes = envelope_boxes(width)
+    lo = np.array([b[0] for b in boxes]) - margin  # (7,3)
+    hi = np.array([b[1] for b in boxes]) + margin
+    x, y, z = p[:, 0:1], p[:, 1:2], p[:, 2:3]  # per-axis columns against all boxes at once: one pass, no (N,7,3)
+    inside = (x >= lo[:, 0]) & (x <= hi[:, 0]) & (y >= lo[:, 1]) & (y <= hi[:, 1]) & (z >= lo[:, 2]) & (z <= hi[:, 2])
+    return inside.any(axis=1)
 
 
 def envelope_corners(width: float, reach: float | None = None) -> np.ndarray:
