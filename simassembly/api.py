@@ -34,6 +34,7 @@ from .eval.store import SCHEMA, TrialStore
 from .eval.trial import TrialResult
 from .outputs import to_standard_json, write_json_atomic
 from .policies import IN_PROCESS_SCHEME, Policy, make_policy
+from .policies.boundary import GuardedPolicy
 from .sim.sensor import DEFAULT_SENSOR
 from .tasks import get_task
 
@@ -131,14 +132,12 @@ def _policy_spec(policy: str | Policy, workers: int) -> tuple[str, Policy | None
     if isinstance(policy, str):
         return policy, None
     if isinstance(policy, Policy):
-        if policy.uses_ground_truth:
-            raise ConfigError(f"policy object {policy.name!r} claims uses_ground_truth: only the built-in oracles "
-                              "may see the true poses (pass the spec 'oracle' for them)")
         if workers != 1:
             raise ConfigError(f"workers={workers}: a policy object runs in this process only; use workers=1, or give "
                               "a spec (package.module:Factory) that each worker can build")
-        label = _LABEL_CHARS.sub("-", str(policy.name)).strip("-") or "policy"
-        return IN_PROCESS_SCHEME + label, policy
+        guarded = GuardedPolicy(policy, "policy object")  # refuses uses_ground_truth (pass the spec 'oracle' for it)
+        label = _LABEL_CHARS.sub("-", guarded.name).strip("-") or "policy"
+        return IN_PROCESS_SCHEME + label, guarded
     raise ConfigError(f"policy {policy!r}: expected a policy spec (str) or a simassembly.policies.Policy object")
 
 

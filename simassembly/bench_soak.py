@@ -25,7 +25,7 @@ from .cli import add_out_argument, add_task_argument, tasks_of
 from .errors import ConfigError, SimAssemblyError
 from .eval.runner import LocalPool, TrialJob
 from .eval.spec import RunSpec
-from .outputs import check_output_file
+from .outputs import check_output_file, replace_atomically
 from .tasks import get_task
 
 WARM_TRIAL = 100  # RSS growth is measured from here: after every task's caches and networks are loaded
@@ -95,10 +95,12 @@ def main(argv: list[str] | None = None) -> int:
     with LocalPool(1) as pool:
         pool.run(jobs, record)
     if out is not None:
-        with open(out, "w", newline="") as f:
+        def write(f) -> None:
             w = csv.DictWriter(f, fieldnames=list(samples[0]))
             w.writeheader()
             w.writerows(samples)
+
+        replace_atomically(out, write)
     at = {s["trial"]: s for s in samples}
     warm, last = at[WARM_TRIAL], samples[-1]
     growth = last["rss_mb"] / warm["rss_mb"] - 1

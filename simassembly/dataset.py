@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import ConfigError, SimAssemblyError, UnknownNameError
 from .eval.datasets import DEFAULT_DIR, build_dataset, dataset_path
-from .outputs import check_output_dir, check_output_file
+from .outputs import check_output_dir, check_output_file, replace_atomically
 from .sim.renderer import check_gl_env, check_renderer
 from .sim.sensor import get_sensor, sensor_names
 from .tasks import get_task
@@ -86,13 +86,9 @@ def main(argv: list[str] | None = None) -> int:
     except SimAssemblyError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    tmp = path.with_name(path.stem + ".tmp.npz")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(tmp, **data)
-        tmp.replace(path)
+        replace_atomically(path, lambda f: np.savez_compressed(f, **data), binary=True)
     except OSError as exc:  # a disk fault after the work: say so, leave no half-written file
-        tmp.unlink(missing_ok=True)
         print(f"error: cannot write {path}: {exc.strerror or exc}", file=sys.stderr)
         return 1
     print(f"wrote {path}: {len(data['shape_seed'])} samples in {time.perf_counter() - t0:.0f} s")

@@ -45,6 +45,7 @@ episode as it was.
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -373,11 +374,20 @@ class JointAssemblyEnv(gym.Env):
         self._grasp_width = max(g.width for g in self._setup.pair.grasps)
         self._ok_since: float | None = None  # sim time [s] since which the full check has passed
         self._steps = 0
+        self._ended: str | None = None  # "terminated" or "truncated" once the episode is over
         return self._obs(), {"seed": trial_seed, "shape_seed": self._setup.shape_seed}
 
     def step(self, action):
         if self._setup is None:
             raise SimAssemblyError("call reset() before step()")
+        if self._ended is not None:  # nothing simulates past an episode's end: its last step was its outcome
+            raise SimAssemblyError(f"the episode is over ({self._ended} at step {self._steps}): call reset() before step()")
+        out = self._step(action)
+        if out[2] or out[3]:
+            self._ended = "terminated" if out[2] else "truncated"
+        return out
+
+    def _step(self, action):
         # validated before anything moves: a bad action raises and the step is not counted
         a = validate_action(action, self.action_space, JOINT_ACTION_NAMES)
         g = robot.GRIPPER_OPEN + float(a[6]) * (robot.GRIPPER_CLOSED - robot.GRIPPER_OPEN)
@@ -430,7 +440,14 @@ def env_ids() -> list[str]:
 
 
 def register_all() -> None:
-    for name in task_names():
+    """Register both envs of every task. A tasks folder that cannot be listed (``SIMASSEMBLY_TASKS_DIR`` missing or
+    empty) registers none and warns with the reason, so that importing the module never fails."""
+    try:
+        names = task_names()
+    except ConfigError as exc:
+        warnings.warn(f"simassembly.envs: no environment registered: {exc}", stacklevel=2)
+        return
+    for name in names:
         cap = name.capitalize()
         if f"simassembly/{cap}-v0" not in gym.registry:
             # no time limit: the episode terminates itself after its one step, and a TimeLimit of 1 would also

@@ -3,7 +3,11 @@
 * :func:`check_output_file`: a file the command will write (and may replace atomically);
 * :func:`check_output_dir`: a folder it will fill;
 * :class:`ResultsLock`: an exclusive lock so that two runs never write the same results file;
-* :func:`replace_atomically`, :func:`write_json_atomic`: writes that readers see whole or not at all.
+* :func:`replace_atomically`, :func:`write_json_atomic`, :func:`write_text_atomic`, :func:`copy_file_atomic`:
+  the one way a command writes a file: readers see it whole or not at all, and a link planted at its name or at
+  a temporary name is replaced, never followed;
+* :func:`output_subdir`: a folder the command makes inside one it was given, refused when a link stands there;
+* :func:`path_component`: the one sanitiser for every name (task, policy spec, label) that becomes part of a path.
 
 Every refusal is a :class:`~simassembly.errors.ConfigError` that names the flag, the path and what is
 wrong with it. Writability is probed by creating and removing a temporary file in the folder: the
@@ -13,9 +17,12 @@ permission bits say nothing for root, and nothing for read-only mounts.
 from __future__ import annotations
 
 import errno
+import hashlib
 import json
 import math
 import os
+import re
+import shutil
 import stat
 import tempfile
 from collections.abc import Callable, Mapping
@@ -99,6 +106,16 @@ def _inspect(path: str | os.PathLike, what: str) -> tuple[Path, Path | str, os.s
         raise ConfigError(f"{what} {shown}: cannot inspect it ({exc.strerror or exc})") from exc
 
 
+def _stream_of(path: Path) -> str:
+    """What stream ``path`` names (``/dev/stdout``, ``/dev/fd/N``, ``/proc/self/fd/N``), or ""."""
+    text = os.path.abspath(path)
+    if text in ("/dev/stdout", "/dev/stderr", "/dev/stdin"):
+        return f"the stream {text}"
+    if text.startswith("/dev/fd/") or re.match(r"^/proc/[^/]+/fd/", text):
+        return "a file descriptor of a process"
+    return ""
+
+
 def check_output_file(path: str | os.PathLike, what: str) -> Path:
     """Check that the command may write the file ``path``; return the path to write.
 
@@ -109,11 +126,23 @@ def check_output_file(path: str | os.PathLike, what: str) -> Path:
     the link instead of replacing it with a plain file. A folder, a FIFO, a socket or a device is refused
     with a :class:`ConfigError` naming the path and what it is. Nothing is created or changed.
     """
+    stream = _stream_of(Path(path))
+    if stream:  # /dev/stdout resolves to the file the shell redirected it to: replacing that would lose the output
+        raise ConfigError(f"{what} {path}: is {stream}, not a file; the command replaces its output files whole (and "
+                          "--resume reads them back): give a file path")
     target, shown, st = _inspect(path, what)
     if st is None:
         return target
     if not stat.S_ISREG(st.st_mode):
         raise ConfigError(f"{what} {shown}: is {_kind(st.st_mode)}, not a regular file that can be written")
+    for fd, name in ((1, "stdout"), (2, "stderr")):
+        try:
+            out = os.fstat(fd)
+        except OSError:
+            continue
+        if (out.st_dev, out.st_ino) == (st.st_dev, st.st_ino):
+            raise ConfigError(f"{what} {shown}: is the file this command's {name} goes to; replacing it would lose what "
+                              "the command prints: give another file")
     # open without O_TRUNC: proves write access (also on read-only mounts) and changes nothing
     try:
         os.close(os.open(target, os.O_WRONLY | getattr(os, "O_NONBLOCK", 0)))
@@ -221,16 +250,24 @@ def to_standard_json(value: object) -> object:
     return value
 
 
+def create_fresh(path: Path, suffix: str = ".tmp") -> tuple[int, str]:
+    """A new file beside ``path`` (its folder made if absent) under a random hidden name, created exclusively
+    (``O_EXCL``: never a link someone planted), with the permissions a plain ``open`` gives; returns (fd, name).
+    The one way a writer gets the temporary it renames over ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.fchmod(fd, 0o666 & ~umask)  # mkstemp's 0600 would hide results from other users
+    return fd, tmp
+
+
 def replace_atomically(path: Path, write: Callable[[IO], object], binary: bool = False) -> None:
     """Write ``path`` through ``write(file)`` into a temp file beside it, fsync, then rename over it: readers
     see old or new, never half. ``path`` must be a plain file path (the caller resolves links first)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = create_fresh(path)
     try:
-        umask = os.umask(0)
-        os.umask(umask)
         with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"newline": ""})) as f:
-            os.fchmod(f.fileno(), 0o666 & ~umask)  # mkstemp's 0600 would hide results from other users
             write(f)
             f.flush()
             os.fsync(f.fileno())
@@ -243,3 +280,53 @@ def replace_atomically(path: Path, write: Callable[[IO], object], binary: bool =
 def write_json_atomic(path: Path, payload: dict) -> None:
     """``payload`` as standard JSON (no NaN), replaced atomically (:func:`replace_atomically`)."""
     replace_atomically(path, lambda f: json.dump(to_standard_json(payload), f, indent=1, allow_nan=False))
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """``text`` (UTF-8) at ``path``, replaced atomically (:func:`replace_atomically`)."""
+    replace_atomically(path, lambda f: f.write(text.encode("utf-8")), binary=True)
+
+
+def copy_file_atomic(src: Path, dst: Path) -> None:
+    """A copy of the file ``src`` at ``dst``, replaced atomically: a link at ``dst`` is replaced, not written through."""
+    with open(src, "rb") as fin:
+        replace_atomically(dst, lambda f: shutil.copyfileobj(fin, f), binary=True)
+
+
+def output_subdir(root: Path, *parts: str) -> Path:
+    """``root/parts[0]/parts[1]/...``, each level made if absent. ``root`` is a folder the user named (links in it
+    were theirs to make); below it every level must be a real folder: a symbolic link or a file planted there (a shared
+    results folder, an unpacked archive) raises :class:`ConfigError` naming it, so nothing is written elsewhere."""
+    folder = Path(root)
+    folder.mkdir(parents=True, exist_ok=True)
+    for part in parts:
+        if part != path_component(part):
+            raise ConfigError(f"{root}: {part!r} is not a plain folder name")
+        folder = folder / part
+        try:
+            os.mkdir(folder)
+        except FileExistsError:
+            pass
+        st = os.lstat(folder)
+        if not stat.S_ISDIR(st.st_mode):  # lstat: a link to a folder is not one
+            raise ConfigError(f"{folder}: is {'a symbolic link' if stat.S_ISLNK(st.st_mode) else _kind(st.st_mode)}, "
+                              "not a folder this command made; remove it or write elsewhere")
+    return folder
+
+
+_UNSAFE_RUN = re.compile(r"[^A-Za-z0-9_.+-]+")
+MAX_COMPONENT = 96  # characters: a long remote address or label still leaves room for "_seed<S>.mp4" under NAME_MAX
+
+
+def path_component(name: str) -> str:
+    """``name`` as one safe file-name component: letters, digits and ``_ . + -`` kept, every other run of characters
+    (``/``, ``:``, spaces, quotes, control characters) one ``_``, no leading dot or dash. A name that had to change
+    gets a short digest of the original, so two names that differ only in what was replaced stay two files
+    (``remote://h:5000`` -> ``remote_h_5000-1c0f3a``). ``..``, ``.``, an absolute path and the empty name are never
+    returned."""
+    text = str(name)
+    safe = _UNSAFE_RUN.sub("_", text).lstrip(".-_") or "unnamed"
+    if safe == text and len(safe) <= MAX_COMPONENT:
+        return safe
+    digest = hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()[:6]
+    return f"{safe[:MAX_COMPONENT - 7]}-{digest}"

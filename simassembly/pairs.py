@@ -25,7 +25,8 @@ from pathlib import Path
 
 from .cli import add_fresh_argument
 from .errors import ConfigError, SimAssemblyError
-from .outputs import check_output_dir, check_output_file
+from .meshpairs.config import toml_string
+from .outputs import check_output_dir, check_output_file, write_text_atomic
 
 EXIT_BAD_INPUT = 2
 
@@ -36,7 +37,7 @@ def _toml_value(v: object) -> str:
     if isinstance(v, (tuple, list)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return toml_string(v)
     return f"{float(v):.6g}" if isinstance(v, float) else str(v)
 
 
@@ -49,7 +50,7 @@ def task_settings(task, names: list[str]) -> str:
         pose.update(wall_x=ip.wall_x, b_y=ip.b_y, b_z=ip.b_z, b_roll_deg=tuple(deg(v) for v in ip.b_roll))
     else:
         pose.update(b_x=ip.b_x, b_y=ip.b_y, b_yaw_deg=tuple(deg(v) for v in ip.b_yaw))
-    lines = [f"# exported from task {task.name!r} (python -m simassembly.pairs export): its run settings, not its annotations",
+    lines = [f"# exported from task {toml_string(task.name)} (python -m simassembly.pairs export): its run settings, not its annotations",
              f"name = {_toml_value(task.name)}", f"description = {_toml_value(task.description)}", "", "[initial_pose]"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in pose.items()]
     lines += ["", "[success]", f"max_translation_mm = {su.max_translation * 1000:.6g}", f"max_rotation_deg = {deg(su.max_rotation):.6g}",
@@ -82,7 +83,7 @@ def export(task_name: str, split: str, out: Path, shapes: int | None, fresh: boo
     check_output_file(out / "pairs.toml", "--out")
     pairs = [(f"{task.name}_{s}", task.make_pair(s)) for s in seeds]  # every pair made before anything is written
     written = [export_pair(pair, out / name, comment=f"task {task.name}, shape seed {pair.shape_seed}") for name, pair in pairs]
-    (out / "pairs.toml").write_text(task_settings(task, [name for name, _ in pairs]))
+    write_text_atomic(out / "pairs.toml", task_settings(task, [name for name, _ in pairs]))
     return written
 
 

@@ -58,7 +58,7 @@ def test_a_policy_object_runs_in_this_process_with_the_cli_defaults(fake_trials)
     mine = Mine()
     ev = simassembly.evaluate(mine, tasks=["bread", "cup"], trials=3, seed=4)
     assert [s for s, _, _ in fake_trials] == [4, 5, 6, 4, 5, 6]
-    assert all(p is mine for _, p, _ in fake_trials) and not mine.closed  # the caller's object, still the caller's
+    assert all(p.inner is mine for _, p, _ in fake_trials) and not mine.closed  # behind the policy boundary, still the caller's
     assert {sensor for _, _, sensor in fake_trials} == {"realistic"}  # the CLI's default sensor
     assert ev.tasks == ["bread", "cup"] and (ev.successes, ev.n_trials) == (4, 6)
     assert [t.seed for t in ev.trials("cup")] == [4, 5, 6] and ev.runs[0]["policy"] == "object://my-net"

@@ -41,7 +41,7 @@ def test_insertion_spec_validates_its_values():
         InsertionSpec(search_radius=0.01, search_pattern="zigzag")
     with pytest.raises(ConfigError, match="search_radius 0.2 m: must be in 0..0.05"):
         InsertionSpec(search_radius=0.2)
-    with pytest.raises(ConfigError, match=r"search_pitch 0.0 m: must be in \(0, 0.05\]"):
+    with pytest.raises(ConfigError, match=r"search_pitch 0.0 m: must be in 0.0001..0.05 m"):
         InsertionSpec(search_pitch=0.0)
 
 

@@ -183,7 +183,7 @@ def test_module_path_builds_the_template(outside):
     policy = make_policy(TEMPLATE_SPEC, task="bread")
     assert isinstance(policy, Policy)
     assert policy.name == TEMPLATE_PLUGIN and not policy.uses_ground_truth
-    assert type(policy).__module__ == TEMPLATE_PACKAGE
+    assert type(policy.inner).__module__ == TEMPLATE_PACKAGE
     assert policy.task == "bread"
 
 
@@ -198,7 +198,7 @@ def test_module_path_template_runs_a_robot_trial_to_a_named_outcome(outside):
 def test_entry_point_is_listed_and_builds_the_template(installed):
     assert TEMPLATE_PLUGIN in plugin_names()
     policy = make_policy(TEMPLATE_PLUGIN, task="bread", options={"seed": "2"})
-    assert isinstance(policy, Policy) and type(policy).__module__ == TEMPLATE_PACKAGE
+    assert isinstance(policy, Policy) and type(policy.inner).__module__ == TEMPLATE_PACKAGE
     assert policy.seed == 2
 
 

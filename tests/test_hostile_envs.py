@@ -20,7 +20,7 @@ from simassembly.envs import (  # noqa: E402
     env_ids,
     shaped_reward,
 )
-from simassembly.errors import ActionError, ConfigError  # noqa: E402
+from simassembly.errors import ActionError, ConfigError, SimAssemblyError  # noqa: E402
 
 
 # ------------------------------------------------------------------ constructors (no scene is built)
@@ -167,3 +167,21 @@ def test_an_object_hidden_from_every_camera_keeps_its_last_cloud(joint_env):
     assert obs["visible_a"] == 0 and obs["visible_b"] == 1 and np.array_equal(obs["cloud_a"], seen)
     # 50 m away is out of the workspace: the episode ends there, with the last observation still well formed
     assert reward == 0.0 and terminated and not truncated and info["failure"] == "left_workspace" and not info["is_success"]
+
+
+def test_nothing_simulates_after_the_episode_is_truncated():
+    env = JointAssemblyEnv("cup", n_points=32, max_steps=2)
+    try:
+        env.reset(seed=0)
+        hold = np.concatenate([env._setup.scene.data.qpos[env._setup.scene.robot_ids.arm_qpos_adr], [0.0]])
+        assert env.step(hold)[3] is False
+        *_, terminated, truncated, _ = env.step(hold)
+        assert truncated and not terminated
+        t = env._setup.scene.data.time
+        with pytest.raises(SimAssemblyError, match=r"the episode is over \(truncated at step 2\): call reset"):
+            env.step(hold)
+        assert env._setup.scene.data.time == t  # not one more physics step
+        env.reset(seed=1)  # a new episode steps again
+        assert env.step(hold)[3] is False
+    finally:
+        env.close()

@@ -74,3 +74,14 @@ def test_a_bad_gl_backend_is_a_clear_error_in_every_command(tmp_path, module, ar
     p = subprocess.run([sys.executable, "-m", module, *args, *extra], env=env, capture_output=True, text=True, timeout=120)
     assert p.returncode == 2, p.stderr
     assert "MUJOCO_GL='bogus'" in p.stderr and "egl" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_bench_pose_refuses_a_bad_policy_or_sensor_before_it_builds_or_writes_data(tmp_path, capsys):
+    from simassembly.bench_pose import main as bench_pose_main
+
+    data = tmp_path / "data"
+    assert bench_pose_main(["--task", "bread", "--policy", "nope", "--data", str(data)]) == 2
+    assert "unknown policy" in capsys.readouterr().err
+    assert bench_pose_main(["--task", "bread", "--sensor", "nope", "--data", str(data)]) == 2
+    assert "nope" in capsys.readouterr().err
+    assert not data.exists()

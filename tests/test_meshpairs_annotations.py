@@ -303,13 +303,14 @@ def test_pair_toml_is_validated_completely():
 
 # ----------------------------------------------------------------------------- layering
 def test_meshpairs_sits_beside_families():
-    """meshpairs imports the floors below it and families only: never sim, control, eval, tasks or a front end."""
+    """meshpairs imports the floors below it (errors, outputs, hardware, geometry) and families only: never sim, control,
+    eval, tasks or a front end."""
     import pathlib
 
     from test_layout import FRONT_ENDS, ROOT, _imports, _module_name
 
     modules = {_module_name(p) for p in ROOT.rglob("*.py")}
-    allowed = ("simassembly.errors", "simassembly.hardware", "simassembly.geometry", "simassembly.families",
+    allowed = ("simassembly.errors", "simassembly.outputs", "simassembly.hardware", "simassembly.geometry", "simassembly.families",
                "simassembly.meshpairs")
     for path in sorted(pathlib.Path(ROOT, "meshpairs").glob("*.py")):
         deps = _imports(path, modules)

@@ -335,3 +335,53 @@ def test_the_dataset_builder_takes_a_mesh_task_as_any_task(tmp_path, monkeypatch
     with np.load(out / "tiles_train.npz") as z:
         assert z["full_cloud_a"].shape == (1, 64, 3) and z["cam_cloud_b"].shape == (1, 64, 3)
         assert int(z["shape_seed"][0]) == 0 and np.abs(z["sym_axis_a"]).sum() == 0  # the tile: no continuous axis
+
+
+# ----------------------------------------------------------------------------- names and lists a folder gives
+def test_a_pairs_folder_name_that_is_a_path_is_refused_and_a_pair_listed_twice_too(tmp_path):
+    tile, base = tile_and_recess()
+    write_pair(tmp_path / "pairs" / "tile1", tile, base)
+    settings = tmp_path / "pairs" / "pairs.toml"
+    for bad in ("../../x", "/etc/x", "a b", ".."):
+        settings.write_text(f"name = {json.dumps(bad)}\n")
+        with pytest.raises(ConfigError, match="task name"):
+            pairs_task(tmp_path / "pairs")
+    settings.write_text('[split]\ntest = ["tile1", "tile1"]\n')
+    with pytest.raises(ConfigError, match="'tile1' more than once"):
+        pairs_task(tmp_path / "pairs")
+
+
+def test_a_folder_name_that_is_not_a_task_name_becomes_one(tmp_path):
+    tile, base = tile_and_recess()
+    write_pair(tmp_path / "my pairs" / "tile1", tile, base)
+    task = pairs_task(tmp_path / "my pairs")
+    assert task.name.startswith("my_pairs-") and "/" not in task.name
+
+
+def test_a_2by2_list_naming_a_pair_twice_is_refused(tmp_path):
+    from simassembly.meshpairs.twobytwo import read_split_list
+
+    lst = tmp_path / "Train_All_List.txt"
+    lst.write_text("Lid/0\n0 Lid\n")
+    with pytest.raises(ConfigError, match="'Lid/0' is listed more than once"):
+        read_split_list(lst)
+
+
+def test_names_with_quotes_and_backslashes_are_written_as_valid_toml():
+    from simassembly.meshpairs.config import toml_string
+    from simassembly.pairs import _toml_value
+
+    for name in ('Lid"0', "back\\slash", "tab\there", "del\x7f", "new\nline", "ünï"):
+        assert tomllib.loads(f"v = {toml_string(name)}\n")["v"] == name
+        assert tomllib.loads(f"v = {_toml_value([name, name])}\n")["v"] == [name, name]
+
+
+@pytest.mark.slow  # derives whole pairs: seconds each
+def test_import_2by2_of_a_folder_with_a_quote_in_its_name_writes_a_readable_pairs_file(tmp_path):
+    root, out = tmp_path / "2by2", tmp_path / "imported"
+    _fake_twobytwo(root)
+    (root / "Lid" / "1").rename(root / "Lid" / 'q"1')
+    (root / "stats" / "Test_All_List.txt").write_text('Lid/q"1\n')
+    assert pairs_cli.main(["import-2by2", str(root), "--out", str(out)]) == 0
+    split = tomllib.loads((out / "pairs.toml").read_text())["split"]
+    assert split["test"] == ['Lid/q"1']

@@ -109,6 +109,46 @@ def test_local_pool_reports_a_killed_worker_with_the_lost_seeds():
     assert len(got) < 8
 
 
+def test_a_local_ray_instance_gets_no_more_workers_than_the_machine_has_cpus():
+    from simassembly.eval.ray_backend import RayPool, local_cpus
+
+    with pytest.raises(ConfigError, match=rf"--workers {local_cpus() + 1}: .*this machine has {local_cpus()}"):
+        RayPool(workers=local_cpus() + 1)  # refused before Ray is imported or started
+
+
+@pytest.mark.slow
+def test_run_reports_a_worker_killed_mid_run_and_keeps_the_finished_trials(tmp_path):
+    """kill -9 of a spawned worker while the run goes on: the documented message, exit 1, no traceback, and the
+    trials that finished are in the results file for --resume."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "r.json"
+    proc = subprocess.Popen([sys.executable, "-m", "simassembly.run", "--task", "bread", "--trials", "8", "--workers", "2",
+                             "--sensor", "ideal", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and proc.poll() is None:  # the first trials finished: the worker is busy
+            if out.exists() and len(json.loads(out.read_text() or "{}").get("trials", [])) >= 2:
+                break
+            time.sleep(0.5)
+        workers = []
+        for child in open(f"/proc/{proc.pid}/task/{proc.pid}/children").read().split():
+            cmd = open(f"/proc/{child}/cmdline").read()
+            if "multiprocessing" in cmd and "resource_tracker" not in cmd:
+                workers.append(int(child))
+        assert workers, "no spawned worker found"
+        os.kill(workers[0], signal.SIGKILL)
+        _, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, err
+    assert "a worker process died" in err and "did not finish" in err and "Traceback" not in err, err
+    kept = json.loads(out.read_text())["trials"]
+    assert 2 <= len(kept) < 8 and all(t["failure"] != "internal_error" for t in kept)
+
+
 # ----------------------------------------------------------------------------- Ray (slow)
 @pytest.mark.slow
 def test_ray_pool_streams_the_serial_outcomes_and_stops_its_instance(serial_bread):

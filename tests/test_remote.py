@@ -23,7 +23,7 @@ from pathlib import Path
 import msgpack
 import numpy as np
 import pytest
-from websockets.exceptions import ConnectionClosedOK
+from websockets.exceptions import ConnectionClosed, ConnectionClosedOK, InvalidStatus
 from websockets.sync.client import connect
 
 from simassembly.errors import ConfigError, PolicyError
@@ -490,6 +490,74 @@ def test_oversized_clouds_are_refused():
         with pytest.raises(PolicyError, match=r"cloud_a has shape \(4, 2\)"):  # checked before sending
             remote.predict(np.zeros((4, 2)), np.zeros((4, 3)))
         remote.close()
+
+
+# ----------------------------------------------------------------------------- limits on strangers
+def test_a_large_frame_before_hello_is_refused_unread_and_the_server_goes_on():
+    with serving(SeededPolicy()) as spec:
+        with connect("ws://" + spec.removeprefix("remote://"), compression=None, proxy=None, max_size=None) as ws:
+            ws.send(b"\x00" * (4 * 2**20))  # 4 MiB before any hello: the limit is 64 KiB until a welcome
+            with pytest.raises(ConnectionClosed) as closed:
+                ws.recv(timeout=5)
+            assert closed.value.rcvd is not None and closed.value.rcvd.code == 1009  # "message too big"
+        with connect("ws://" + spec.removeprefix("remote://"), compression=None, proxy=None) as ws:  # a welcome lifts it
+            ws.send(pack({"type": "hello", "protocol": PROTOCOL_VERSION, "task": "cup"}))
+            assert unpack(ws.recv(timeout=5))["type"] == "welcome"
+            big = encode_array(np.zeros((200_000, 3)))  # 4.8 MB of cloud
+            ws.send(pack({"type": "predict", "id": 1, "cloud_a": big, "cloud_b": big}))
+            assert unpack(ws.recv(timeout=30))["type"] == "prediction"
+
+
+def test_a_connection_without_hello_is_closed_after_the_timeout():
+    with serving(SeededPolicy(), hello_timeout_s=0.3) as spec:
+        with connect("ws://" + spec.removeprefix("remote://"), compression=None, proxy=None) as ws:
+            t0 = time.monotonic()
+            reply = unpack(ws.recv(timeout=10))
+            assert reply["code"] == "hello_timeout" and 0.2 < time.monotonic() - t0 < 5
+            with pytest.raises(ConnectionClosed):
+                ws.recv(timeout=5)
+        remote = make_policy(spec, task="cup")  # a client that says hello at once is unaffected
+        remote.predict(*_clouds())
+        remote.close()
+
+
+def test_connections_past_the_cap_are_turned_away_and_a_freed_slot_is_reused():
+    with serving(SeededPolicy(), max_connections=2) as spec:
+        url = "ws://" + spec.removeprefix("remote://")
+        with contextlib.ExitStack() as stack:
+            held = [stack.enter_context(connect(url, compression=None, proxy=None)) for _ in range(2)]
+            time.sleep(0.2)  # both handlers running
+            with pytest.raises(InvalidStatus) as refused:
+                with connect(url, compression=None, proxy=None, open_timeout=5):
+                    pass
+            assert refused.value.response.status_code == 503
+            held[0].close()
+            time.sleep(0.3)
+            remote = make_policy(spec, task="cup")
+            remote.predict(*_clouds())
+            remote.close()
+
+
+def test_interleaved_clients_each_draw_their_own_random_stream():
+    """Several predicts per reseed, two clients taking turns: each gets the draws it gets in process."""
+    a, b = _clouds()
+    want = {}
+    for seed in (1, 2):
+        local = SeededPolicy()
+        local.reseed(seed)
+        want[seed] = [local.predict(a, b).m_a for _ in range(3)]
+    with serving(SeededPolicy()) as spec:
+        clients = {1: make_policy(spec, task="cup"), 2: make_policy(spec, task="cup")}
+        for seed, c in clients.items():
+            c.reseed(seed)
+        got = {1: [], 2: []}
+        for _ in range(3):
+            for seed, c in clients.items():
+                got[seed].append(c.predict(a, b).m_a)
+        for c in clients.values():
+            c.close()
+    for seed in (1, 2):
+        assert all(np.array_equal(w, g) for w, g in zip(want[seed], got[seed], strict=True)), seed
 
 
 # ----------------------------------------------------------------------------- latency (printed, not asserted)

@@ -126,3 +126,59 @@ def test_degrees_become_radians(tmp_path):
     assert t.initial_pose.b_yaw == pytest.approx((-math.pi / 2, math.pi / 2))
     assert t.success.criteria.level_tolerance == pytest.approx(math.radians(5.0))
     assert t.success.criteria.seat_tolerance == pytest.approx(0.003)
+
+
+# ----------------------------------------------------------------------------- physical ranges
+@pytest.mark.parametrize("old, new, needle", [
+    ("max_translation_mm = 10.0", "max_translation_mm = 1e300", "max_translation_mm = 1e\\+300: must be a finite number in \\(0, 50\\] mm"),
+    ("max_translation_mm = 10.0", "max_translation_mm = 51", "max_translation_mm = 51"),
+    ("settle_s = 1.0", "settle_s = 1e9", "settle_s = 1e\\+09: .* 0..10 s"),
+    ("seat_tolerance_mm = 3.0", "seat_tolerance_mm = 1e300", "seat_tolerance_mm = 1e\\+300: must be in \\(0, 50\\]"),
+    ("level_tolerance_deg = 5.0", "level_tolerance_deg = 90", "level_tolerance_deg = 90: must be in \\(0, 45\\]"),
+    ("a_x = [0.38, 0.52]", "a_x = [0.38, 1e300]", "initial_pose.a_x = 1e\\+300: .* -1.5..1.5 m"),
+    ("search_pitch_mm = 3.0", "search_pitch_mm = 1e-300", "search_pitch .* must be in 0.0001..0.05 m"),
+    ("height = [0.08, 0.11]", "height = [0.08, 1e300]", "shape range 'height' must be finite with 0 <= lo <= hi <= 5"),
+    ("max_translation_mm = 10.0", "max_translation_mm = 10.0\nmax_penetration_mm = 1e9", "max_penetration_mm = 1e\\+09"),
+], ids=["tolerance-huge", "tolerance-51mm", "settle-forever", "criterion-huge", "criterion-deg", "pose-far",
+        "pitch-tiny", "shape-huge", "penetration-huge"])
+def test_every_number_of_a_task_file_has_a_physical_range(tmp_path, old, new, needle):
+    assert old in GOOD
+    p = tmp_path / "x.toml"
+    p.write_text(GOOD.replace(old, new, 1))
+    with pytest.raises(ConfigError, match=needle) as exc:
+        load_task_file(p)
+    assert str(p) in str(exc.value)  # the file is named
+
+
+def test_a_huge_tolerance_cannot_make_a_lid_far_off_its_cup_pass(tmp_path):
+    """What the range protects: with the largest tolerance a file may give, a lid 1 m off still fails the check."""
+    import numpy as np
+
+    from simassembly.eval.checks import check_assembly
+    from simassembly.geometry import make_pose
+
+    p = tmp_path / "x.toml"
+    p.write_text(GOOD.replace("max_translation_mm = 10.0", "max_translation_mm = 50"))
+    task = load_task_file(p)
+    pair = task.make_pair(task.test_seeds[0])
+    Tb = make_pose(np.eye(3), [0.55, -0.2, 0.0])
+    assert check_assembly(Tb, Tb, pair, task).success
+    assert not check_assembly(Tb @ make_pose(translation=[1.0, 0.0, 0.0]), Tb, pair, task).success
+
+
+@pytest.mark.parametrize("name", ["../../x", "/abs", "a b", ".hidden", "-rf", "x" * 200, ""])
+def test_a_task_name_that_is_not_one_file_name_is_refused(name):
+    from simassembly.tasks import TaskSpec
+
+    with pytest.raises(ConfigError, match="task name"):
+        TaskSpec(name=name, description="", family="cup", mount="table", shape_ranges={}, train_seeds=range(1),
+                 test_seeds=range(1, 2), success=get_task("cup").success)
+
+
+def test_an_empty_tasks_folder_says_so_and_a_task_file_path_still_runs(tmp_path, monkeypatch):
+    monkeypatch.setenv("SIMASSEMBLY_TASKS_DIR", str(tmp_path))
+    with pytest.raises(ConfigError, match="holds no \\*.toml task file"):
+        get_task("bread")
+    p = tmp_path.parent / "elsewhere_x.toml"
+    p.write_text(GOOD.replace('name = "x"', 'name = "elsewhere_x"'))
+    assert get_task(str(p)).name == "elsewhere_x"

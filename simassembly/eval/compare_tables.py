@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..outputs import replace_atomically, write_text_atomic
 from .compare import Entry, learned_names, training_budget
 from .results import success_lower_bound
 from .spec import RunSpec
@@ -144,15 +145,13 @@ def observations(rrows: list[dict], prows: list[dict], tasks: list[str], referen
 
 # ------------------------------------------------------------------------------------------- files
 def write_csv(path: Path, rows: list[dict]) -> None:
-    if not rows:
-        path.write_text("")
-        return
-    tmp = path.with_suffix(".tmp")
-    with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    tmp.replace(path)
+    def write(f) -> None:
+        if rows:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+
+    replace_atomically(path, write)
 
 
 def bar_chart(path: Path, rows: list[dict], tasks: list[str], trials: int, sensor: str = "") -> None:
@@ -178,10 +177,10 @@ def bar_chart(path: Path, rows: list[dict], tasks: list[str], trials: int, senso
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=7, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.1), frameon=False)
     fig.tight_layout()
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
+    try:
+        replace_atomically(path, lambda f: fig.savefig(f, format="png"), binary=True)
+    finally:
+        plt.close(fig)
 
 
 def provenance(robot_ran: int, robot_total: int, pose_ran: int, pose_total: int, out: Path) -> str:
@@ -261,10 +260,10 @@ def write_outputs(c: Comparison, out: Path, cmd: str, commit: str) -> tuple[str,
     prow = pose_rows(c.pose, policies, c.tasks)
     robot_md = robot_markdown(rrows, c.tasks, c.spec.trials, descriptions(c.entries), sensor)
     pose_md = pose_markdown(prow, policies, c.tasks) if prow else "(no learned policy, or --no-pose)"
-    (out / "robot.md").write_text(robot_md + "\n")
-    (out / "pose.md").write_text(pose_md + "\n")
+    write_text_atomic(out / "robot.md", robot_md + "\n")
+    write_text_atomic(out / "pose.md", pose_md + "\n")
     write_csv(out / "robot.csv", rrows)
     write_csv(out / "pose.csv", prow)
     bar_chart(out / "success.png", rrows, c.tasks, c.spec.trials, sensor)
-    (out / "results.md").write_text(results_markdown(c, robot_md, pose_md, observations(rrows, prow, c.tasks), out, cmd, commit))
+    write_text_atomic(out / "results.md", results_markdown(c, robot_md, pose_md, observations(rrows, prow, c.tasks), out, cmd, commit))
     return robot_md, pose_md

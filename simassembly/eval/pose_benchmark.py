@@ -19,6 +19,7 @@ import numpy as np
 
 from ..errors import SimAssemblyError
 from ..geometry import Symmetry
+from ..outputs import replace_atomically
 from ..policies import PolicyOptions, make_policy
 from ..sim.sensor import get_sensor, perception_tag
 from ..tasks import get_task
@@ -70,8 +71,7 @@ def held_out_data(task_name: str, n_shapes: int, data_dir: Path, sensor: str = "
         data = None  # clouds of an older perception pipeline (sim/sensor.py, PERCEPTION_VERSION)
     if data is None or len(data["shape_seed"]) < n_shapes:
         data = build_dataset(task, "test", n_shapes, sensor=sensor, sensor_noise_scale=sensor_noise_scale)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, **data)
+        replace_atomically(path, lambda f: np.savez_compressed(f, **data), binary=True)
     return {k: v[:n_shapes] if v.ndim else v for k, v in data.items()}
 
 
@@ -81,13 +81,15 @@ def measure(task_name: str, policy_name: str, n_shapes: int, data_dir: Path, che
     (metrics :data:`METRICS`, [m], [deg], [m^2]) plus ``latency_ms`` (median, max), ``shapes`` and ``sensor``
     (the camera clouds' sensor label)."""
     task = get_task(task_name)
-    data = held_out_data(task.name, n_shapes, data_dir, sensor, sensor_noise_scale)
     opts = dict(options or ())
     if checkpoint:
         opts["checkpoint"] = checkpoint
+    # every input checked (the policy built, the sensor named) before the test data is built and written
     policy = make_policy(policy_name, task=task.name, options=opts)
     if policy.uses_ground_truth:
         raise SimAssemblyError(f"policy {policy_name!r} reads ground truth; the pose benchmark is for learned policies")
+    get_sensor(sensor, sensor_noise_scale)
+    data = held_out_data(task.name, n_shapes, data_dir, sensor, sensor_noise_scale)
     syms = {o: _symmetries(data, o) for o in ("a", "b")}
     out: dict = {"shapes": int(len(data["shape_seed"])), "sensor": sensor_label(sensor, sensor_noise_scale)}
     latencies = []

@@ -56,6 +56,14 @@ def check_address_reachable(address: str, timeout_s: float = 5.0) -> None:
                           f"`ray start --head --port {port}` or give the right address") from None
 
 
+def local_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask; ``os.cpu_count()`` where there is none)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
 class _TrialActor:
     """One Ray worker process: the body of the actor class (made a Ray actor in :class:`RayPool`)."""
 
@@ -81,6 +89,10 @@ class RayPool:
             raise ConfigError(f"workers {workers!r}: must be an integer in 1..{MAX_RAY_WORKERS}")
         if address is not None and (not isinstance(address, str) or not address.strip()):
             raise ConfigError(f"--address {address!r}: give HOST:PORT of a Ray head node, or 'auto'")
+        if address is None and workers is not None and workers > local_cpus():
+            # ray.init(num_cpus=N) believes any N: 99 actors on 2 cores would start 99 processes and stall
+            raise ConfigError(f"--workers {workers}: a local Ray instance runs one worker per CPU, and this machine has "
+                              f"{local_cpus()}; ask for 1..{local_cpus()}, or join a cluster with --address")
         ray = self._ray = _import_ray()
         mine = package_digest()  # before the actors start: the code this process imported, not an edit made since
         if address is not None:
@@ -93,7 +105,7 @@ class RayPool:
                     runtime_env={"env_vars": env} if env else None)
         try:
             if address is None:
-                ray.init(num_cpus=workers or os.cpu_count(), object_store_memory=_OBJECT_STORE_BYTES, **init)
+                ray.init(num_cpus=workers or local_cpus(), object_store_memory=_OBJECT_STORE_BYTES, **init)
             else:
                 ray.init(address=address, **init)
         except (ConnectionError, RuntimeError, ValueError) as exc:

@@ -23,15 +23,13 @@ import html
 import io
 import math
 import os
-import re
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import quote
 
 from ..errors import ConfigError
-from ..outputs import check_output_dir
+from ..outputs import check_output_dir, copy_file_atomic, output_subdir, path_component, replace_atomically, write_text_atomic
 from ..sim.video import VideoSpec
 from .metrics import success_interval
 from .results import INFRASTRUCTURE_FAILURES, counted, trial_from_json
@@ -104,11 +102,6 @@ def section_from_results(raw: dict, where: str = "results") -> RunSection:
 
 
 # ----------------------------------------------------------------------------- media
-_UNSAFE = re.compile(r"[^A-Za-z0-9_.+-]+")
-
-
-def _slug(text: str) -> str:
-    return _UNSAFE.sub("_", text).strip("._") or "x"
 
 
 @dataclass(frozen=True)
@@ -142,14 +135,13 @@ def _media(sec: RunSection, trial: TrialResult, folder: str, videos_dir: Path | 
     src = VideoSpec(directory=str(videos_dir)).path_for(sec.task, sec.policy, trial.seed)  # the name run's --video gives
     if not src.is_file():
         return Media(note=f"no video ({src.name} not in the video folder)")
-    media = out_dir / MEDIA_DIR / folder
-    media.mkdir(parents=True, exist_ok=True)
+    media = output_subdir(out_dir, MEDIA_DIR, folder)  # refuses a link planted at media/ or below
     src_real = src.resolve()
     if src_real.is_relative_to(out_dir):  # already inside the report folder: link it where it is
         video = src_real
     else:
-        video = media / f"seed{trial.seed}.mp4"
-        shutil.copyfile(src_real, video)
+        video = media / f"seed{int(trial.seed)}.mp4"
+        copy_file_atomic(src_real, video)
     try:
         frame = _last_frame(video)
     except Exception as exc:  # a decoder's failure on one file must not lose the page: the cell says so
@@ -159,8 +151,8 @@ def _media(sec: RunSection, trial: TrialResult, folder: str, videos_dir: Path | 
 
     img = Image.fromarray(frame)
     img.thumbnail(THUMB_MAX)
-    thumb = media / f"seed{trial.seed}.jpg"
-    img.save(thumb, format="JPEG", quality=82)
+    thumb = media / f"seed{int(trial.seed)}.jpg"
+    replace_atomically(thumb, lambda f: img.save(f, format="JPEG", quality=82), binary=True)
     return Media(video=video.relative_to(out_dir).as_posix(), thumb=thumb.relative_to(out_dir).as_posix(),
                  thumb_size=img.size, note="")
 
@@ -474,11 +466,9 @@ def write_report(results: list[dict], out_dir: str | os.PathLike, videos_dir: st
     out.mkdir(parents=True, exist_ok=True)
     out = out.resolve()  # media paths are taken relative to it
     vdir = Path(videos_dir) if videos_dir is not None else None
-    media = [[_media(s, r, f"{j:02d}-{_slug(s.task)}-{_slug(s.label)}", vdir, out) for r in s.trials]
+    media = [[_media(s, r, f"{j:02d}-{path_component(s.task)}-{path_component(s.label)}", vdir, out) for r in s.trials]
              for j, s in enumerate(sections)]
     page = render_page(sections, media, commit=commit, command=command, videos_dir=videos_dir)
     path = out / REPORT_FILE
-    tmp = out / f".{REPORT_FILE}.tmp"
-    tmp.write_text(page, encoding="utf-8")
-    os.replace(tmp, path)
+    write_text_atomic(path, page)
     return path

@@ -224,18 +224,18 @@ class LocalPool:
 
         pending: dict = {}
 
+        unfinished: list[TrialJob] = []  # taken from ``jobs`` and not yet handed to on_result, in the order taken
+
         def submit(n: int) -> None:
             for job in itertools.islice(it, n):
+                unfinished.append(job)
                 pending[self._executor.submit(_worker_run, job)] = job
 
         def deliver(done) -> None:
             for fut in sorted(done, key=lambda f: pending[f].seed):
                 job = pending.pop(fut)
-                try:
-                    r = fut.result()
-                except BrokenProcessPool as exc:
-                    lost = sorted(j.seed for j in [job, *pending.values()])
-                    raise WorkerDiedError(f"a worker process died ({exc}); trials of seeds {lost} did not finish") from None
+                r = fut.result()
+                unfinished.remove(job)
                 on_result(job, r)
                 submit(1)
 
@@ -250,6 +250,11 @@ class LocalPool:
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 deliver(done)
+        except BrokenProcessPool as exc:  # from a result or from the next submit: a worker was killed (OOM, kill -9)
+            self._terminate()
+            lost = sorted(j.seed for j in unfinished)
+            raise WorkerDiedError(f"a worker process died ({exc or type(exc).__name__}); trials of seeds {lost} did not "
+                                  "finish") from None
         except BaseException:
             self._terminate()
             raise

@@ -26,6 +26,7 @@ from ..errors import PlanningError, PolicyError
 from ..families.base import ObjectPair
 from ..geometry import relative_pose_error
 from ..policies.base import GroundTruth, Policy, PosePrediction
+from ..policies.boundary import call_policy, checked_prediction
 from ..seeding import scan_rng, shape_seed_for_trial, trial_rng
 from ..sim.scene import Scene, build_scene
 from ..sim.sensor import DEFAULT_SENSOR, SensorModel, get_sensor
@@ -121,17 +122,6 @@ def ground_truth(scene: Scene) -> GroundTruth:
     return GroundTruth(Ta, Tb, Ta[:3, :3] @ scene.center_a_local + Ta[:3, 3], Tb[:3, :3] @ scene.center_b_local + Tb[:3, 3])
 
 
-def _call_policy(what: str, fn: Callable[[], object]) -> object:
-    """Run a policy's method; whatever goes wrong inside it is the policy's failure (:class:`PolicyError`), a
-    ``sys.exit`` included (it must not end the run as if it had passed). Only Ctrl-C goes through."""
-    try:
-        return fn()
-    except (PolicyError, KeyboardInterrupt):
-        raise
-    except BaseException as exc:
-        raise PolicyError(f"{what} raised {type(exc).__name__}: {exc}") from exc
-
-
 def predict(setup: TrialSetup, policy: Policy, sensor: SensorModel | None = None) -> Estimate:
     """Scan + predict: only the oracles are handed the truth; every other policy gets the camera clouds alone,
     as ``sensor`` reports them (``sim/sensor.py``; None: the shared default, ``DEFAULT_SENSOR``).
@@ -141,8 +131,9 @@ def predict(setup: TrialSetup, policy: Policy, sensor: SensorModel | None = None
     policy fails or returns something that is not a :class:`PosePrediction` of rigid transforms.
     """
     t1 = time.perf_counter()
-    _call_policy("reseed", lambda: policy.reseed(setup.seed))
-    if policy.uses_ground_truth:
+    call_policy("reseed", lambda: policy.reseed(setup.seed))
+    # read once per trial; an outside policy is a GuardedPolicy, whose answer is False whatever the policy claims
+    if call_policy("uses_ground_truth", lambda: policy.uses_ground_truth) is True:
         policy.observe_ground_truth(ground_truth(setup.scene))
         cloud_a = cloud_b = np.zeros((0, 3))
     else:
@@ -152,14 +143,12 @@ def predict(setup: TrialSetup, policy: Policy, sensor: SensorModel | None = None
         cloud_a, cloud_b = scan_clouds(setup.scene, CameraConfig(sensor=sensor), rng=scan_rng(setup.seed))
     t2 = time.perf_counter()
     setup.timings["scan"] = t2 - t1
-    pred = _call_policy("predict", lambda: policy.predict(cloud_a, cloud_b))
+    returned = call_policy("predict", lambda: policy.predict(cloud_a, cloud_b))
     setup.timings["predict"] = time.perf_counter() - t2
     server = getattr(policy, "last_server_s", None)
     if isinstance(server, float):
         setup.timings["policy_server"] = server
-    if not isinstance(pred, PosePrediction):
-        raise PolicyError(f"predict returned a {type(pred).__name__}, not a PosePrediction")
-    return Estimate(pred, cloud_a, cloud_b)
+    return Estimate(checked_prediction(returned), cloud_a, cloud_b)  # copies, validated: later writes do not reach the plan
 
 
 def refine(setup: TrialSetup, estimate: Estimate, config: RefinementConfig | None = None) -> RefinedEstimate:

@@ -118,6 +118,9 @@ def get_family(name: str) -> Family:
     return _FAMILIES[name]
 
 
+MAX_SHAPE_VALUE = 5.0  # a shape key's largest value: metres (a part the 85 mm gripper holds) or a ratio
+
+
 def check_shape_ranges(family: Family, ranges: Mapping[str, Sequence[float]]) -> dict[str, tuple[float, float]]:
     """``ranges`` validated against ``family.shape_keys``: every key given, none unknown, finite, 0 <= lo <= hi.
 
@@ -140,8 +143,9 @@ def check_shape_ranges(family: Family, ranges: Mapping[str, Sequence[float]]) ->
                 raise TypeError
         except (TypeError, ValueError):
             raise ConfigError(f"family {family.name!r}: shape range {key!r} must be [lo, hi] numbers, got {rng!r}") from None
-        if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi or lo < 0.0:
-            raise ConfigError(f"family {family.name!r}: shape range {key!r} must be finite with 0 <= lo <= hi, got {[lo, hi]}")
+        if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi or lo < 0.0 or hi > MAX_SHAPE_VALUE:
+            raise ConfigError(f"family {family.name!r}: shape range {key!r} must be finite with 0 <= lo <= hi <= "
+                              f"{MAX_SHAPE_VALUE:g}, got {[lo, hi]}")
         out[key] = (lo, hi)
     return out
 

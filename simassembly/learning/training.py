@@ -30,7 +30,7 @@ import torch
 
 from ..errors import CheckpointError, ConfigError
 from ..geometry import Symmetry, make_pose, random_rotation
-from ..outputs import check_output_dir, check_output_file
+from ..outputs import check_output_dir, check_output_file, replace_atomically, write_text_atomic
 from .checkpoints import FORMAT, load_network
 from .models import arch_of, build_network, config_from_dict
 from .rotations import SymmetryBatch
@@ -218,9 +218,7 @@ def save_policy(path: Path, net, cfg: TrainConfig, info: dict) -> None:
                "train_config": {k: v for k, v in dataclasses.asdict(cfg).items() if k != "model"},
                "state_dict": {k: v.half() if v.is_floating_point() else v for k, v in net.state_dict().items()},
                "info": info}
-    tmp = path.with_suffix(".tmp")
-    torch.save(payload, tmp)
-    tmp.replace(path)
+    replace_atomically(path, lambda f: torch.save(payload, f), binary=True)
 
 
 def output_paths(out_dir: Path, name: str) -> dict[str, Path]:
@@ -312,11 +310,9 @@ def _resume(ckpt: Path, net: torch.nn.Module, opt: torch.optim.Optimizer, rng: n
 def _save_resume(ckpt: Path, net: torch.nn.Module, opt: torch.optim.Optimizer, rng: np.random.Generator,
                  progress: Progress) -> None:
     """Write the resume file atomically (a temporary file, then a rename: a killed run leaves the last good one)."""
-    tmp = ckpt.with_suffix(".tmp")
-    torch.save({"model": net.state_dict(), "optim": opt.state_dict(), "step": progress.step, "elapsed": progress.elapsed,
-                "history": progress.history, "rng": rng.bit_generator.state,
-                "prior": (progress.prior_minutes, progress.prior_steps)}, tmp)
-    tmp.replace(ckpt)
+    state = {"model": net.state_dict(), "optim": opt.state_dict(), "step": progress.step, "elapsed": progress.elapsed,
+             "history": progress.history, "rng": rng.bit_generator.state, "prior": (progress.prior_minutes, progress.prior_steps)}
+    replace_atomically(ckpt, lambda f: torch.save(state, f), binary=True)
 
 
 def _set_learning_rate(opt: torch.optim.Optimizer, cfg: TrainConfig, progress: Progress) -> None:
@@ -521,7 +517,7 @@ Trained by `{train_command(cfg, out_dir or path.parent, data_flags)}`.
 Test-shape pose benchmark and robot trials: see below (appended by
 `python -m simassembly.bench_pose --task <task> --card {path.name}`) and README.md, "Results".
 """
-    path.write_text(text)
+    write_text_atomic(path, text)
 
 
 def model_config(arch: str = "twostep", encoder: str = "vn_dgcnn", single_scale: bool = False, joint: bool = False,

@@ -39,6 +39,15 @@ import numpy as np
 from ..errors import ConfigError
 from .units import UNITS
 
+
+def toml_string(text: str) -> str:
+    """``text`` as a TOML basic string, every quote, backslash and control character escaped (by ``tomli_w``): the
+    one way the tools write a name a user chose (a folder, a task) into a TOML file they make."""
+    import tomli_w
+
+    return tomli_w.dumps({"v": str(text)})[len("v = "):].rstrip("\n")
+
+
 CONFIG_NAME = "pair.toml"
 MOUNTS = ("table", "wall")  # as tasks.spec.MOUNTS
 STARTS = ("table", "stand")

@@ -14,6 +14,7 @@ from pathlib import Path
 import trimesh
 
 from ..families.base import ObjectPair, Part
+from ..outputs import replace_atomically, write_text_atomic
 from .config import CONFIG_NAME
 
 
@@ -31,7 +32,9 @@ def pair_toml(pair: ObjectPair, comment: str = "") -> str:
 
 def write_mesh(mesh: trimesh.Trimesh, path: Path) -> None:
     """``mesh`` as a file whose format its suffix names (OBJ, STL, PLY, GLB)."""
-    trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(str(path))
+    plain = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+    path = Path(path)
+    replace_atomically(path, lambda f: plain.export(file_obj=f, file_type=path.suffix.lstrip(".").lower()), binary=True)
 
 
 def export_pair(pair: ObjectPair, folder: Path, comment: str = "") -> Path:
@@ -40,5 +43,5 @@ def export_pair(pair: ObjectPair, folder: Path, comment: str = "") -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     write_mesh(pair.a.mesh, folder / "partA.obj")
     write_mesh(pair.b.mesh, folder / "partB.obj")
-    (folder / CONFIG_NAME).write_text(pair_toml(pair, comment))
+    write_text_atomic(folder / CONFIG_NAME, pair_toml(pair, comment))
     return folder

@@ -13,6 +13,7 @@ split into the output's ``pairs.toml``. Every pair is checked before anything is
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -21,6 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
+from ..outputs import output_subdir, write_text_atomic
+from .config import toml_string
 from .units import MAX_PAIR_EXTENT, MIN_PAIR_EXTENT, TWOBYTWO_EXTENT
 
 SPLIT_FILES = {"train": Path("stats") / "Train_All_List.txt", "test": Path("stats") / "Test_All_List.txt"}
@@ -54,6 +57,8 @@ def read_split_list(path: Path) -> list[str]:
             raise ConfigError(f"{path}:{n}: {line!r}: expected <family>/<id> or <id> <family>")
         if name.count("/") != 1:
             raise ConfigError(f"{path}:{n}: {line!r}: expected <family>/<id> or <id> <family>")
+        if name in out:  # one pair counted twice would weigh its trials double
+            raise ConfigError(f"{path}:{n}: {name!r} is listed more than once")
         out.append(name)
     return out
 
@@ -144,18 +149,25 @@ def import_twobytwo(root: Path, out: Path, size: float = 0.2) -> dict[str, list[
             dst.mkdir(parents=True)
             for v in MESH_NAMES.values():
                 shutil.copyfile(p.folder / v, dst / v)
-            (dst / "pair.toml").write_text(
+            write_text_atomic(dst / "pair.toml",
                 f"# 2BY2 {p.name}: the dataset scales each pair to {TWOBYTWO_EXTENT:g} units across; scale = {size:g} / "
                 f"{TWOBYTWO_EXTENT:g} sizes it to {size:g} m\nscale = {scale:.9g}\n")
         lines = ["# imported from the 2BY2 dataset (python -m simassembly.pairs import-2by2)", "name = \"twobytwo\"", "", "[split]"]
         for key in ("train", "test"):
             if key in split:
-                lines.append(f"{key} = [{', '.join(repr(n).replace(chr(39), chr(34)) for n in split[key])}]")
-        (staging / "pairs.toml").write_text("\n".join(lines) + "\n")
-        if out.exists():
-            for child in staging.iterdir():
-                shutil.move(str(child), str(out / child.name))
-            staging.rmdir()
+                lines.append(f"{key} = [{', '.join(toml_string(n) for n in split[key])}]")
+        write_text_atomic(staging / "pairs.toml", "\n".join(lines) + "\n")
+        if out.exists():  # --fresh into an earlier import: each pair folder replaces its own, nothing is merged into it
+            for p in pairs:
+                family, _, ident = p.name.rpartition("/")
+                target = output_subdir(out, *family.split("/")) / ident if family else out / ident
+                if target.is_symlink() or target.is_file():
+                    target.unlink()
+                elif target.exists():
+                    shutil.rmtree(target)
+                os.rename(staging / p.name, target)
+            os.replace(staging / "pairs.toml", out / "pairs.toml")
+            shutil.rmtree(staging)
         else:
             staging.rename(out)
     except BaseException:

@@ -50,9 +50,13 @@ from websockets.sync.server import Server, ServerConnection, serve
 from .. import __version__
 from ..errors import ConfigError, PolicyError
 from .base import Policy, PosePrediction
+from .boundary import GuardedPolicy
 
 PROTOCOL_VERSION = 1
 MAX_MESSAGE_BYTES = 64 * 2**20  # one frame; two clouds of MAX_POINTS float64 points fit with room
+MAX_HELLO_BYTES = 64 * 2**10  # one frame before a welcome: a hello is a few hundred bytes, a stranger gets no more
+HELLO_TIMEOUT_S = 10.0  # [s] a connection that has not said hello by then is closed
+MAX_CONNECTIONS = 32  # open at once; one more is turned away at the HTTP handshake (503)
 MAX_POINTS = 1_000_000  # per cloud
 MAX_TEXT = 1024  # characters of any string field (names, versions, token, messages are cut)
 TOKEN_ENV = "SIMASSEMBLY_POLICY_TOKEN"
@@ -70,8 +74,9 @@ ERROR_CODES = (
     "bad_message",         # not msgpack, not a map, unknown type, a missing or malformed field
     "policy_error",        # the policy raised in reseed or predict
     "internal_error",      # a bug in the server; the connection goes on
+    "hello_timeout",       # no hello within the server's hello_timeout_s
 )
-CLOSING_CODES = frozenset({"version_mismatch", "unauthorized", "policy_unavailable"})
+CLOSING_CODES = frozenset({"version_mismatch", "unauthorized", "policy_unavailable", "hello_timeout"})
 
 log = logging.getLogger("simassembly.serve")
 
@@ -182,6 +187,8 @@ class ServerConfig:
     allow_remote: bool = False
     max_points: int = MAX_POINTS
     protocol_version: int = PROTOCOL_VERSION
+    max_connections: int = MAX_CONNECTIONS
+    hello_timeout_s: float = HELLO_TIMEOUT_S  # [s]
 
     def __post_init__(self) -> None:
         if isinstance(self.port, bool) or not isinstance(self.port, int) or not 0 <= self.port <= 65535:
@@ -193,6 +200,12 @@ class ServerConfig:
                               f"and a shared --token TOKEN (or ${TOKEN_ENV}); without them use 127.0.0.1 (the default)")
         if not 1 <= self.max_points <= MAX_POINTS:
             raise ConfigError(f"max_points {self.max_points}: must be in 1..{MAX_POINTS}")
+        n = self.max_connections
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 4096:
+            raise ConfigError(f"max_connections {n!r}: must be an integer in 1..4096")
+        t = self.hello_timeout_s
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not (math.isfinite(t) and 0 < t <= 3600):
+            raise ConfigError(f"hello_timeout_s {t!r}: must be seconds in (0, 3600]")
 
 
 PolicyFactory = Callable[[str | None], Policy]  # task name (or None) -> a policy for it
@@ -205,6 +218,62 @@ class _Served:
     policy: Policy
     lock: threading.Lock = field(default_factory=threading.Lock)
     holder: tuple[int, int] | None = None  # (session, reseed count) whose seed the policy's state follows
+    parked: dict[tuple[int, int], dict] = field(default_factory=dict)  # holder -> its random streams, while another holds it
+
+    def hand_to(self, holder: tuple[int, int], seed: int | None) -> None:
+        """Give the policy to ``holder`` (under :attr:`lock`): the one holding it parks its random streams, and
+        ``holder`` gets back its own where it left them (or, new since its reseed, a reseed to ``seed``). So each
+        connection draws the stream it would draw in process, however the clients interleave."""
+        if self.holder == holder:
+            return
+        if self.holder is not None:
+            self.parked[self.holder] = random_streams(self.policy)
+        streams = self.parked.pop(holder, None)
+        if streams:
+            restore_random_streams(self.policy, streams)
+        elif seed is not None:
+            self.policy.reseed(seed)
+        self.holder = holder
+
+    def forget(self, session_id: int) -> None:
+        """Drop a closed connection's parked streams."""
+        with self.lock:
+            for key in [k for k in self.parked if k[0] == session_id]:
+                del self.parked[key]
+            if self.holder is not None and self.holder[0] == session_id:
+                self.holder = None
+
+
+def random_streams(policy: Policy) -> dict[str, object]:
+    """The state of every random generator a policy keeps as an attribute (numpy ``Generator``, ``random.Random``,
+    ``torch.Generator``), by attribute name: what :meth:`_Served.hand_to` parks. A policy drawing from a global
+    generator has none to park; a server with one client at a time serves it as in process all the same."""
+    import random
+
+    while isinstance(policy, GuardedPolicy):  # an outside policy's generators are its own, behind the boundary
+        policy = policy.inner
+    out: dict[str, object] = {}
+    for name, value in vars(policy).items():
+        if isinstance(value, np.random.Generator):
+            out[name] = ("numpy", value.bit_generator.state)
+        elif isinstance(value, random.Random):
+            out[name] = ("random", value.getstate())
+        elif type(value).__module__ == "torch" and type(value).__name__ == "Generator":
+            out[name] = ("torch", value.get_state())
+    return out
+
+
+def restore_random_streams(policy: Policy, streams: Mapping[str, object]) -> None:
+    while isinstance(policy, GuardedPolicy):
+        policy = policy.inner
+    for name, (kind, state) in streams.items():  # type: ignore[misc]
+        gen = getattr(policy, name)
+        if kind == "numpy":
+            gen.bit_generator.state = state
+        elif kind == "random":
+            gen.setstate(state)
+        else:
+            gen.set_state(state)
 
 
 @dataclass
@@ -238,6 +307,8 @@ class PolicyServer:
         self._served: dict[str | None, _Served] = {}
         self._build_lock = threading.Lock()  # building loads checkpoints: once per task, not once per connection
         self._ids = itertools.count(1)
+        self._open = 0  # connections past the HTTP handshake, not yet closed
+        self._open_lock = threading.Lock()
         self._server: Server | None = None
         self._thread: threading.Thread | None = None
 
@@ -253,7 +324,10 @@ class PolicyServer:
         """Bind and serve in a background thread; returns the bound ``(host, port)``. OSError if the port is taken."""
         if self._server is not None:
             raise RuntimeError("server already started")
-        self._server = serve(self._handle, self.config.host, self.config.port, max_size=MAX_MESSAGE_BYTES,
+        # every connection starts with the small frame limit: a stranger's first frame is read in full before the
+        # hello can be checked, so it may not be large; a welcome raises the limit for that connection
+        self._server = serve(self._handle, self.config.host, self.config.port, max_size=MAX_HELLO_BYTES,
+                             process_request=self._admit,
                              compression=None,  # float bytes barely compress; deflate would only add latency
                              origins=[None],  # browsers always send Origin: no web page may drive the policy
                              server_header=f"{SERVER_NAME}/{__version__}", logger=logging.getLogger("websockets.server"))
@@ -291,19 +365,52 @@ class PolicyServer:
         self.stop()
 
     # -- one connection
+    def _admit(self, conn: ServerConnection, request):
+        """The HTTP handshake's check: past :attr:`ServerConfig.max_connections` open connections, a 503."""
+        if self._open >= self.config.max_connections:
+            log.info("%s: turned away, %d connections open", conn.remote_address, self._open)
+            return conn.respond(503, f"{SERVER_NAME}: {self._open} connections open, the most it serves at once\n")
+        return None
+
     def _handle(self, conn: ServerConnection) -> None:
         session = _Session(next(self._ids))
         peer = conn.remote_address
+        with self._open_lock:
+            self._open += 1
+            over = self._open > self.config.max_connections  # handshakes in flight together can pass the 503 check
         try:
-            for frame in conn:
+            if over:
+                conn.close(1013, f"{self.config.max_connections} connections open, the most this server serves at once")
+                return
+            deadline = time.monotonic() + self.config.hello_timeout_s
+            while True:
+                if session.served is None:
+                    left = deadline - time.monotonic()
+                    try:
+                        frame = conn.recv(timeout=max(left, 0.0))
+                    except TimeoutError:
+                        reply = error_message("hello_timeout", f"no hello within {self.config.hello_timeout_s:g} s")
+                        conn.send(pack(reply))
+                        log.info("%s: %s", peer, reply["message"])
+                        conn.close()
+                        return
+                else:
+                    frame = conn.recv()
                 reply = self._reply(session, frame)
+                if reply["type"] == "welcome":  # before the reply goes out: the client's next frame may be large
+                    conn.protocol.max_message_size = MAX_MESSAGE_BYTES
                 conn.send(pack(reply))
                 if reply["type"] == "error" and reply["code"] in CLOSING_CODES:
                     log.info("%s: %s", peer, reply["message"])
                     conn.close()
                     return
         except ConnectionClosed:
-            pass  # the client went away: nothing to clean, the policy stays for the next one
+            pass  # the client went away: the policy stays for the next one
+        finally:
+            with self._open_lock:
+                self._open -= 1
+            if session.served is not None:
+                session.served.forget(session.id)
 
     def _reply(self, session: _Session, frame: object) -> dict[str, Any]:
         rid = None
@@ -368,6 +475,8 @@ class PolicyServer:
         session.seed, session.reseeds = seed, session.reseeds + 1
         with served.lock:
             try:
+                if served.holder is not None and served.holder[0] != session.id:
+                    served.parked[served.holder] = random_streams(served.policy)  # the other client's, kept
                 served.policy.reseed(seed)
             except Exception as exc:
                 served.holder = None
@@ -385,9 +494,7 @@ class PolicyServer:
         assert served is not None
         with served.lock:
             try:
-                if session.seed is not None and served.holder != (session.id, session.reseeds):
-                    served.policy.reseed(session.seed)  # another connection reseeded it since
-                    served.holder = (session.id, session.reseeds)
+                served.hand_to((session.id, session.reseeds), session.seed)  # this connection's own random streams
                 t0 = time.perf_counter()
                 pred = served.policy.predict(*clouds)
                 compute_s = time.perf_counter() - t0

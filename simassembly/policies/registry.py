@@ -25,8 +25,9 @@ import re
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
-from ..errors import ConfigError, UnknownNameError
+from ..errors import ConfigError, SimAssemblyError, UnknownNameError
 from .base import Policy
+from .boundary import GuardedPolicy, call_policy
 from .learned import LEARNED
 
 ENTRY_POINT_GROUP = "simassembly.policies"
@@ -143,17 +144,26 @@ def _load_entry_point(name: str) -> Callable[..., object]:
     eps = [ep for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP) if ep.name == name]
     if len(eps) > 1:
         raise ConfigError(f"policy {name!r}: {len(eps)} installed packages define it ({', '.join(ep.value for ep in eps)})")
+    # a plugin that fails to import (or exits, or hangs in its import) must name itself, not crash the run
+    return call_policy(f"policy {name!r}: its entry point {eps[0].value!r} does not load; it", eps[0].load, ConfigError)
+
+
+class _ImportFailed(ConfigError):
+    pass
+
+
+def _import(module_name: str) -> object:
     try:
-        return eps[0].load()
-    except Exception as exc:  # a plugin that fails to import must name itself, not crash the run
-        raise ConfigError(f"policy {name!r}: its entry point {eps[0].value!r} does not load: {type(exc).__name__}: {exc}") from None
+        return importlib.import_module(module_name)
+    except ImportError as exc:  # kept apart from the module's other failures: "not on the path" is its own message
+        raise _ImportFailed(str(exc)) from exc
 
 
 def _load_factory_path(spec: str) -> Callable[..., object]:
     module_name, _, attr = spec.partition(":")
     try:
-        obj: object = importlib.import_module(module_name)
-    except ImportError as exc:
+        obj: object = call_policy(f"--policy {spec}: importing {module_name!r}", lambda: _import(module_name), ConfigError)
+    except _ImportFailed as exc:
         raise ConfigError(f"--policy {spec}: cannot import module {module_name!r} ({exc}); "
                           f"expected package.module:Factory on the Python path, or one of: {', '.join(policy_choices())}") from None
     for part in attr.split("."):
@@ -197,7 +207,8 @@ def make_policy(spec: str, task: str | None = None, options: Mapping[str, object
         unknown = [k for k, _ in opts if k not in b.options]
         if unknown:
             raise ConfigError(f"policy {spec!r} takes no option {unknown[0]!r}; its options: {', '.join(b.options) or '(none)'}")
-        return b.factory(task=task, **dict(opts))
+        return call_policy(f"policy {spec!r}: loading it", lambda: b.factory(task=task, **dict(opts)), ConfigError,
+                           passes=(SimAssemblyError,))  # a missing checkpoint says so itself
     if _FACTORY_PATH.match(spec):
         factory = _load_factory_path(spec)
     elif spec in plugin_names():
@@ -206,15 +217,6 @@ def make_policy(spec: str, task: str | None = None, options: Mapping[str, object
         check_policy_spec(spec)
         raise AssertionError("unreachable: check_policy_spec raised")  # pragma: no cover
     _check_options(factory, opts, spec)
-    try:
-        policy = factory(task=task, **dict(opts))
-    except (ConfigError, KeyboardInterrupt):
-        raise
-    except BaseException as exc:  # the user's factory failed (a sys.exit too: it must not end the run as a pass)
-        raise ConfigError(f"policy {spec!r}: its factory raised {type(exc).__name__}: {exc}") from exc
-    if not isinstance(policy, Policy):
-        raise ConfigError(f"policy {spec!r}: the factory returned a {type(policy).__name__}, not a simassembly.policies.Policy "
-                          "(subclass it and implement predict(cloud_a, cloud_b) -> PosePrediction)")
-    if policy.uses_ground_truth:
-        raise ConfigError(f"policy {spec!r} claims uses_ground_truth: only the built-in oracles may see the true poses")
-    return policy
+    # the user's factory: a sys.exit, a stray KeyboardInterrupt or a hang in it is its failure, never the run's end
+    policy = call_policy(f"policy {spec!r}: its factory", lambda: factory(task=task, **dict(opts)), ConfigError)
+    return GuardedPolicy(policy, spec)  # checks it is a Policy; reads uses_ground_truth once

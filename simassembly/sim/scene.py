@@ -12,7 +12,6 @@ loads with ``mujoco.MjModel.from_xml_path`` and opens in MuJoCo's viewer
 
 from __future__ import annotations
 
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,6 +23,7 @@ from ..errors import SimAssemblyError
 from ..families.base import ObjectPair, Part
 from ..families.collision import collision_parts
 from ..geometry import make_pose, matrix_to_quat_wxyz
+from ..outputs import copy_file_atomic, output_subdir, write_text_atomic
 from ..tasks import TaskSpec
 from ..tasks.initial_pose import TABLE_TOP_Z, InitialPose, sample_initial_pose
 from . import robot
@@ -214,25 +214,24 @@ def export_scene(scene: Scene, out_dir: Path) -> Path:
     keyframe :data:`START_KEY` of the scene's state (arm, gripper and objects as placed; ``mj_resetDataKeyframe``
     or the viewer's key list load it)."""
     out_dir = Path(out_dir)
-    mesh_dir = out_dir / "meshes"
-    mesh_dir.mkdir(parents=True, exist_ok=True)
+    mesh_dir = output_subdir(out_dir, "meshes")  # refuses a link planted there
     spec = scene.spec.copy()
     for key in list(spec.keys):
         spec.delete(key)
     spec.add_key(name=START_KEY, time=0.0, qpos=scene.data.qpos.tolist(), qvel=scene.data.qvel.tolist(),
                  act=scene.data.act.tolist(), ctrl=scene.data.ctrl.tolist())
+    from ..meshpairs.export import write_mesh  # the one mesh writer (atomic; here only on export)
+
     src_root = Path(spec.meshdir)
     for mesh in spec.meshes:
         if mesh.file:
             src = src_root / mesh.file
-            dst = mesh_dir / mesh.file
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(src, dst)
+            copy_file_atomic(src, mesh_dir / mesh.file)
         else:  # an object mesh given by vertices: write it as OBJ so the XML stays small
             verts = np.asarray(mesh.uservert).reshape(-1, 3)
             faces = np.asarray(mesh.userface).reshape(-1, 3)
             fname = f"{mesh.name}.obj"
-            trimesh.Trimesh(verts, faces, process=False).export(mesh_dir / fname)
+            write_mesh(trimesh.Trimesh(verts, faces, process=False), mesh_dir / fname)
             mesh.uservert = []
             mesh.userface = []
             mesh.file = fname
@@ -240,5 +239,5 @@ def export_scene(scene: Scene, out_dir: Path) -> Path:
     spec.meshdir = str(mesh_dir.resolve())
     xml = spec.to_xml().replace(f'meshdir="{mesh_dir.resolve()}', 'meshdir="meshes')
     path = out_dir / "scene.xml"
-    path.write_text(xml)
+    write_text_atomic(path, xml)
     return path

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, InfrastructureError, UnknownNameError
-from ..outputs import check_output_dir
+from ..outputs import check_output_dir, create_fresh, path_component
 from .renderer import BACKENDS, check_renderer  # noqa: F401  (the preflight lives with the renderer)
 
 MIN_SIZE, MAX_SIZE = 32, 4096  # [px] per side
@@ -52,7 +52,9 @@ class VideoSpec:
     msaa: int = 0  # offscreen multisamples: 0 renders ~2x faster than MuJoCo's default 4 on Mesa
 
     def path_for(self, task: str, policy: str, seed: int) -> Path:
-        return Path(self.directory) / f"{task}_{policy}_seed{seed}.mp4"
+        """The trial's file, always directly in :attr:`directory`: the task and policy names are made safe file-name
+        parts (a ``remote://host:port`` spec or a pair folder's ``../x`` never becomes a subfolder)."""
+        return Path(self.directory) / f"{path_component(task)}_{path_component(policy)}_seed{int(seed)}.mp4"
 
 
 def ensure_gl_backend() -> None:
@@ -146,6 +148,7 @@ class TrialVideo:
         self.render_time = 0.0  # [s] wall time spent rendering and encoding
         self._renderer = None
         self._writer = None
+        self._partial: Path | None = None  # the encoder's file until finish() renames it to ``path``
         self._t0: float | None = None  # sim time [s] of the first tick
         self._held: deque[np.ndarray] = deque()
         self._hold = max(1, int(round(ANNOTATE_S * spec.fps)))
@@ -187,8 +190,12 @@ class TrialVideo:
         if self._writer is None:
             import imageio.v2 as imageio
 
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._writer = imageio.get_writer(str(self.path), fps=self.spec.fps, codec="libx264", quality=7,
+            # a fresh name created exclusively (a link planted at the final name is replaced at the end, never
+            # written through), renamed over the final name only once the video is whole
+            fd, tmp = create_fresh(self.path, suffix=".mp4")  # the encoder picks its format by the suffix
+            os.close(fd)
+            self._partial = Path(tmp)
+            self._writer = imageio.get_writer(tmp, fps=self.spec.fps, codec="libx264", quality=7,
                                               macro_block_size=2, ffmpeg_log_level="error")
         self._writer.append_data(frame)
 
@@ -238,6 +245,10 @@ class TrialVideo:
                 lines = [(f"FAIL: {failure or '?'}", (255, 80, 80))] + [(s, (255, 220, 200)) for s in _wrap(detail, cols)[:2]]
             while self._held:
                 self._write(draw_text(self._held.popleft(), lines, bottom=True))
+            self.close(keep_partial=True)
+            if self._partial is not None:
+                os.replace(self._partial, self.path)
+                self._partial = None
         except Exception as exc:  # renderer, encoder or disk: the machine's fault, reported apart from the trial
             raise InfrastructureError(f"video {self.path} failed while finishing: {type(exc).__name__}: {exc}") from exc
         finally:
@@ -253,12 +264,19 @@ class TrialVideo:
         except Exception:
             self._writer = self._renderer = None
 
-    def close(self) -> None:
+    def close(self, keep_partial: bool = False) -> None:
+        """Release the encoder and renderer. A video not yet renamed into place is removed (a half video never
+        lies under any name) unless ``keep_partial`` (finish, about to rename it)."""
         writer, renderer = self._writer, self._renderer
         self._writer = self._renderer = None
         try:
             if writer is not None:
                 writer.close()
         finally:
-            if renderer is not None:
-                renderer.close()
+            try:
+                if renderer is not None:
+                    renderer.close()
+            finally:
+                if not keep_partial and self._partial is not None:
+                    self._partial.unlink(missing_ok=True)
+                    self._partial = None

@@ -148,4 +148,8 @@ def get_task(name: str) -> TaskSpec:
         return _cached(files[name], name)
     if name in _BY_PATH:
         return _BY_PATH[name]
+    if not files:
+        why = f"${TASKS_DIR_ENV} = {os.environ[TASKS_DIR_ENV]!r}" if os.environ.get(TASKS_DIR_ENV) else "the shipped task folder"
+        raise ConfigError(f"unknown task {name!r}: the tasks folder {str(tasks_dir())!r} ({why}) holds no *{TASK_FILE_SUFFIX} "
+                          f"task file and no installed plugin adds one; give the path of a task file (--task PATH.toml)")
     raise UnknownNameError("task", name, [*files, *_BY_PATH, PATH_CHOICE])

@@ -21,6 +21,7 @@ import numpy as np
 from ..errors import ConfigError, SimAssemblyError
 from ..families import get_family
 from ..families.registry import check_pair, check_shape_ranges
+from ..outputs import path_component
 from .initial_pose import sample_initial_pose
 from .spec import MOUNTS, InitialPoseSpec, InsertionSpec, PhysicsSpec, Range, SuccessSpec, TaskSpec
 
@@ -80,6 +81,14 @@ def _seed_range(value: object, key: str, where: str) -> range:
     raise ConfigError(f"{where}: split.{key} = {value!r}: expected [start, stop) integers with 0 <= start < stop")
 
 
+CRITERIA_MAX = {"mm": 50.0, "deg": 45.0, "": 1.0}  # a family threshold's largest value as the file writes it (unitless: a fraction)
+
+
+def criteria_unit(cls: type, name: str) -> str:
+    """The unit (``mm``, ``deg`` or ``""``) of the criteria field ``name``."""
+    return next(f.metadata.get("unit", "") for f in dataclasses.fields(cls) if f.name == name)
+
+
 def unit_keys(cls: type) -> dict[str, tuple[str, float]]:
     """A criteria dataclass's task-file keys -> (field name, scale to SI): ``seat_tolerance`` with
     ``metadata["unit"] == "mm"`` is written ``seat_tolerance_mm``."""
@@ -105,13 +114,17 @@ def _success(raw: dict, criteria_cls: type, family: str, where: str, defaults: d
         raise ConfigError(f"{where}: success.rests_on_b = {rests_on_b!r}: expected true or false")
     penetration = _number(succ.pop("max_penetration_mm", 3.0), "success.max_penetration_mm", where, positive=True)
     vals = {k: _number(v, f"success.{k}", where, positive=k != "settle_s", non_negative=True) for k, v in succ.items()}
-    for k, v in vals.items():
-        if k.endswith("fraction") and v > 1.0:
-            raise ConfigError(f"{where}: success.{k} = {v!r}: a fraction must be in (0, 1]")
+    for key, (name, _) in crit_keys.items():  # a family threshold past its physical range makes its check vacuous
+        hi = CRITERIA_MAX[criteria_unit(criteria_cls, name)]
+        if vals[key] > hi:
+            raise ConfigError(f"{where}: success.{key} = {vals[key]:g}: must be in (0, {hi:g}]")
     criteria = criteria_cls(**{name: vals[key] * scale for key, (name, scale) in crit_keys.items()})
-    return SuccessSpec(max_translation=vals["max_translation_mm"] / 1000.0, max_rotation=math.radians(vals["max_rotation_deg"]),
-                       settle_time=vals["settle_s"], criteria=criteria, rests_on_b=rests_on_b,
-                       max_penetration=penetration / 1000.0)
+    try:
+        return SuccessSpec(max_translation=vals["max_translation_mm"] / 1000.0, max_rotation=math.radians(vals["max_rotation_deg"]),
+                           settle_time=vals["settle_s"], criteria=criteria, rests_on_b=rests_on_b,
+                           max_penetration=penetration / 1000.0)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
 
 
 def _initial_pose(raw: dict, where: str) -> InitialPoseSpec:
@@ -127,16 +140,19 @@ def _initial_pose(raw: dict, where: str) -> InitialPoseSpec:
             continue
         lo, hi = _range(v, f"initial_pose.{k}", where)
         kwargs[name] = (math.radians(lo), math.radians(hi)) if k.endswith("_deg") else (lo, hi)
-    return InitialPoseSpec(**kwargs)  # type: ignore[arg-type]
+    try:
+        return InitialPoseSpec(**kwargs)  # type: ignore[arg-type]
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
 
 
 def _physics(raw: dict, where: str) -> PhysicsSpec:
     phys = _table(raw, "physics", where)
     _unknown("physics", phys, ("noslip_iterations",), where)
-    noslip = phys.get("noslip_iterations", 0)
-    if not isinstance(noslip, int) or isinstance(noslip, bool) or not 0 <= noslip <= 100:
-        raise ConfigError(f"{where}: physics.noslip_iterations = {noslip!r}: expected an integer in 0..100")
-    return PhysicsSpec(noslip_iterations=noslip)
+    try:
+        return PhysicsSpec(noslip_iterations=phys.get("noslip_iterations", 0))
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
 
 
 def _insertion(raw: dict, where: str) -> InsertionSpec:
@@ -150,6 +166,14 @@ def _insertion(raw: dict, where: str) -> InsertionSpec:
                              search_pitch=float(ins.get("search_pitch_mm", 1.0)) / 1000.0,
                              search_pattern=ins.get("search_pattern", "spiral"),
                              seek_depth=float(ins.get("seek_depth_mm", 0.0)) / 1000.0)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def _task_spec(where: str, **fields) -> TaskSpec:
+    """``TaskSpec(**fields)``; its own refusals (the name) name the file."""
+    try:
+        return TaskSpec(**fields)
     except ConfigError as exc:
         raise ConfigError(f"{where}: {exc}") from None
 
@@ -186,7 +210,7 @@ def parse_task(text: str, path: Path) -> TaskSpec:
     test = _seed_range(split.get("test"), "test", where)
     if train.start < test.stop and test.start < train.stop:
         raise ConfigError(f"{where}: split.train {list(split['train'])} overlaps split.test {list(split['test'])}")
-    return TaskSpec(
+    return _task_spec(where,
         name=raw["name"], description=raw.get("description", ""), family=family.name, mount=raw["mount"],
         shape_ranges=shape, train_seeds=train, test_seeds=test, success=_success(raw, family.Criteria, family.name, where),
         initial_pose=_initial_pose(raw, where), physics=_physics(raw, where), insertion=_insertion(raw, where),
@@ -219,6 +243,9 @@ def _mesh_split(split: dict, source, where: str) -> tuple[tuple[int, ...], tuple
         if v is None:
             out[key] = None
         elif isinstance(v, list) and all(isinstance(x, str) for x in v):
+            twice = sorted({x for x in v if v.count(x) > 1})
+            if twice:  # one pair counted twice would weigh its trials double
+                raise ConfigError(f"{where}: split.{key} lists {', '.join(map(repr, twice[:5]))} more than once")
             out[key] = tuple(source.index(x) for x in v)
         elif isinstance(v, list) and len(v) == 2 and all(isinstance(x, int) and not isinstance(x, bool) for x in v) \
                 and 0 <= v[0] < v[1] <= len(source.names):
@@ -268,7 +295,7 @@ def parse_mesh_task(raw: dict, path: Path, text: str, root: Path | None = None) 
     tight = first.pair.features.clearance < TIGHT_FIT
     physics = {**(DEFAULT_TIGHT_FIT[0] if tight else {}), **_table(raw, "physics", where)}
     insertion = {**(DEFAULT_TIGHT_FIT[1] if tight else {}), **_table(raw, "insertion", where)}
-    return TaskSpec(
+    return _task_spec(where,
         name=raw["name"], description=raw.get("description", f"mesh pairs in {folder}"), family=family.name, mount=mount,
         shape_ranges={}, train_seeds=train, test_seeds=test,
         success=_success(raw, family.Criteria, family.name, where, defaults=DEFAULT_MESH_SUCCESS),
@@ -296,7 +323,7 @@ def pairs_task(folder: Path, probe: bool = True) -> TaskSpec:
                                   "family is mesh)")
     else:
         raw = {}
-    raw = {"name": folder.resolve().name, "success": {}, **raw, "family": "mesh", "pairs": str(folder)}
+    raw = {"name": path_component(folder.resolve().name), "success": {}, **raw, "family": "mesh", "pairs": str(folder)}
     spec = parse_mesh_task(raw, settings, text, root=folder)
     if probe:
         probe_task(spec)
