@@ -2,6 +2,10 @@
 
     python -m simassembly.dataset --task bread --split train --shapes 200 [--out data/]
         [--sensor NAME [--sensor-noise-scale K] [--sensor-randomise LO,HI]] [--scans K]
+    python -m simassembly.dataset --task bread --format bop --split test --shapes 20 --out bop/ [--image-size 640x480]
+
+``--format bop`` writes the BOP layout instead (``eval/bop.py``: models, scenes, depth, masks, ground truth) under
+``<out>/<task>/``, for 6D pose estimators that read BOP datasets.
 
 Full surface clouds at random poses and camera clouds from trial scenes, with ground-truth ``M_X``
 and symmetries, written to ``<out>/<task>_<split>.npz`` (train shapes only for training; the format
@@ -21,14 +25,18 @@ from pathlib import Path
 
 import numpy as np
 
+from .cli import add_fresh_argument
 from .errors import ConfigError, SimAssemblyError, UnknownNameError
+from .eval.bop import write_bop
 from .eval.datasets import DEFAULT_DIR, build_dataset, dataset_path
 from .outputs import check_output_dir, check_output_file, replace_atomically
 from .sim.renderer import check_gl_env, check_renderer
 from .sim.sensor import get_sensor, sensor_names
+from .sim.video import parse_video_size
 from .tasks import get_task
 
 SPLITS = ("train", "test")
+FORMATS = ("npz", "bop")
 
 
 def parse_randomise(text: str) -> tuple[float, float]:
@@ -54,6 +62,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sensor-noise-scale", type=float, default=1.0, metavar="K", help="factor on the sensor's noise, >= 0 [1]")
     p.add_argument("--scans", type=int, default=1, metavar="K",
                    help="samples per shape, each a fresh pose, scene and sensor noise draw, >= 1 [1]")
+    p.add_argument("--format", default="npz", help=f"one of {', '.join(FORMATS)}: the learning data, or the BOP layout [npz]")
+    p.add_argument("--image-size", default=None, metavar="WxH", help="--format bop: the images' size in pixels [640x480]")
+    add_fresh_argument(p, "--format bop: write into a non-empty <out>/<task>/ anyway (files of the same name are replaced)")
     p.add_argument("--sensor-randomise", default=None, metavar="LO,HI",
                    help="per sample, scale each noise magnitude again by a factor drawn from [LO, HI] [off]")
     a = p.parse_args(argv)
@@ -69,6 +80,11 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"--scans {a.scans}: must be an integer >= 1")
         if a.split not in SPLITS:
             raise UnknownNameError("split", a.split, SPLITS)
+        if a.format not in FORMATS:
+            raise UnknownNameError("--format", a.format, FORMATS)
+        if a.format != "bop" and (a.image_size is not None or a.fresh):
+            raise ConfigError(f"--image-size / --fresh apply to --format bop only (--format {a.format} writes no images)")
+        image_size = parse_video_size(a.image_size or "640x480", "--image-size") if a.format == "bop" else None
         randomise = parse_randomise(a.sensor_randomise) if a.sensor_randomise is not None else None
         get_sensor(a.sensor, a.sensor_noise_scale)  # an unknown name or a bad scale: exit 2 now
         check_gl_env()  # a bad MUJOCO_GL value costs nothing to find; the renderer itself is started below
@@ -76,6 +92,16 @@ def main(argv: list[str] | None = None) -> int:
         n_split = len(task.train_seeds if a.split == "train" else task.test_seeds)
         if a.shapes > n_split:
             raise ConfigError(f"--shapes {a.shapes}: the {task.name} {a.split} split has only {n_split} shape seeds")
+        if a.format == "bop":
+            if randomise is not None or a.scans != 1 or a.points != 1024:
+                raise ConfigError("--sensor-randomise / --scans / --points apply to --format npz only")
+            check_output_dir(a.out / task.name, "--out", force=a.fresh)
+            check_renderer()
+            t0 = time.perf_counter()
+            width, height = image_size
+            root = write_bop(task, a.split, a.shapes, a.out, a.sensor, a.sensor_noise_scale, a.seed, width, height)
+            print(f"wrote {root}: {a.shapes} scenes of {a.split} in {time.perf_counter() - t0:.0f} s")
+            return 0
         check_output_dir(a.out, "--out", force=True)
         path = check_output_file(dataset_path(a.out, task.name, a.split), "--out")  # resolved through a symlink
         check_renderer()  # the camera clouds need the offscreen renderer: fail now, not after the first shape

@@ -102,6 +102,7 @@ class SurfaceDistance:
     """
 
     def __init__(self, mesh: trimesh.Trimesh, seed: int = 0):
+        self.mesh = mesh
         # long triangles split (same surface) so that a query's candidates are few: their radius bounds the search
         diag = float(np.linalg.norm(mesh.bounds[1] - mesh.bounds[0])) if len(mesh.faces) else 0.0
         if diag > 0:

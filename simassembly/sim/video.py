@@ -64,15 +64,16 @@ def ensure_gl_backend() -> None:
         os.environ["MUJOCO_GL"] = "egl"
 
 
-def parse_video_size(text: str) -> tuple[int, int]:
-    """``"WxH"`` -> (width, height) [px]; even numbers in MIN_SIZE..MAX_SIZE (H.264 wants even sides)."""
+def parse_video_size(text: str, flag: str = "--video-size") -> tuple[int, int]:
+    """``"WxH"`` -> (width, height) [px]; even numbers in MIN_SIZE..MAX_SIZE (H.264 wants even sides). ``flag``
+    names the option in the error (an image size elsewhere uses the same rule)."""
     m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
     if not m:
-        raise ConfigError(f"--video-size {text!r}: expected WIDTHxHEIGHT in pixels, e.g. 320x240")
+        raise ConfigError(f"{flag} {text!r}: expected WIDTHxHEIGHT in pixels, e.g. 320x240")
     w, h = int(m.group(1)), int(m.group(2))
     for side, v in (("width", w), ("height", h)):
         if not MIN_SIZE <= v <= MAX_SIZE or v % 2:
-            raise ConfigError(f"--video-size {text!r}: {side} {v} must be an even number in {MIN_SIZE}..{MAX_SIZE}")
+            raise ConfigError(f"{flag} {text!r}: {side} {v} must be an even number in {MIN_SIZE}..{MAX_SIZE}")
     return w, h
 
 
