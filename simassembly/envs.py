@@ -22,7 +22,11 @@ Joint level (``<Task>Joint-v0``): action ``[q_target (6) [rad], gripper (1) in
 (clouds rescanned at each step, smaller renders; an object the arm hides from
 every camera keeps its last seen cloud, zeros before it was ever seen, and its
 ``visible_*`` flag is 0), plus ``image`` (H,W,3) uint8 from ``cam_left`` with
-``images=True``. Success is the suite's own: :func:`check_trial` (pads open wider
+``images=True``. ``obs_mode`` chooses what besides the arm's state is observed: ``"pointcloud"`` (the default:
+the clouds above), ``"state"`` (``pose_a``, ``pose_b``: each object's true pose ``[x, y, z [m], qw, qx, qy, qz]``,
+no scan at all) or ``"rgbd"`` (per scan camera, stacked: ``rgb`` (C,H,W,3) uint8, ``depth`` (C,H,W) float32 [m]
+as the sensor measures it, 0 where it returns nothing, ``intrinsics`` ``K`` (C,3,3) [px] and ``extrinsics``
+``T_world_cam`` (C,4,4) [m], both in OpenCV's convention). Success is the suite's own: :func:`check_trial` (pads open wider
 than A's widest grasp and clear of A, A at rest, pose and predicate) passing at
 the end of every step for the task's ``settle_s`` of simulated time. Reward 1.0
 and termination then; an object that leaves the workspace (off the table, :func:`left_workspace`) or physics
@@ -57,12 +61,12 @@ from .control.executor import Executor, ExecutorConfig
 from .errors import ActionError, ConfigError, InfrastructureError, SimAssemblyError, UnknownNameError
 from .eval.checks import check_trial
 from .eval.trial import SPLITS, Estimate, execute_prediction, setup_trial
-from .geometry import make_pose, quat_wxyz_to_matrix
+from .geometry import make_pose, matrix_to_quat_wxyz, quat_wxyz_to_matrix
 from .policies.base import PosePrediction
 from .seeding import scan_rng
 from .sim import robot
-from .sim.perception import CameraConfig, Scanner
-from .sim.sensor import DEFAULT_SENSOR, get_sensor
+from .sim.perception import CameraConfig, Scanner, camera_intrinsics, camera_matrix_cv, camera_pose_cv, shared_renderer
+from .sim.sensor import DEFAULT_SENSOR, get_sensor, sense
 from .tasks import get_task, task_names
 
 MAX_SEED = 2**31 - 1
@@ -72,10 +76,21 @@ JOINT_MAX_STEPS = 300  # default episode length of the joint level (also its reg
 MIN_QUAT_NORM = 1e-6
 POSE_ACTION_NAMES = tuple(f"{v}_{o}.{c}" for o in "ab" for v, cs in (("p", "xyz"), ("q", "wxyz")) for c in cs)
 JOINT_ACTION_NAMES = tuple(f"q_target[{i}]" for i in range(6)) + ("gripper",)
+OBS_MODES = ("pointcloud", "state", "rgbd")  # the joint level's observations; pointcloud: what the pose policies see
 
 
 def _cloud_space(n: int) -> spaces.Box:
     return spaces.Box(low=-10.0, high=10.0, shape=(n, 3), dtype=np.float32)
+
+
+def _pose_space() -> spaces.Box:
+    """A body pose as ``[x, y, z [m], qw, qx, qy, qz]`` (world frame)."""
+    return spaces.Box(low=np.array([-10.0] * 3 + [-1.0] * 4), high=np.array([10.0] * 3 + [1.0] * 4), dtype=np.float64)
+
+
+def _pose_vector(T: np.ndarray) -> np.ndarray:
+    """``[x, y, z, qw, qx, qy, qz]`` of a 4x4 pose, clipped into :func:`_pose_space` (a flung object stays inside it)."""
+    return np.clip(np.concatenate([T[:3, 3], matrix_to_quat_wxyz(T[:3, :3])]), _pose_space().low, _pose_space().high)
 
 
 # ------------------------------------------------------------------ validation
@@ -294,7 +309,10 @@ class JointAssemblyEnv(gym.Env):
 
     def __init__(self, task: str, n_points: int = 256, control_period: float = 0.1, max_steps: int = JOINT_MAX_STEPS,
                  images: bool = False, split: str = "test", render_mode: str | None = None, reward: str = "sparse",
-                 sensor: str = DEFAULT_SENSOR, sensor_noise_scale: float = 1.0):
+                 sensor: str = DEFAULT_SENSOR, sensor_noise_scale: float = 1.0, obs_mode: str = "pointcloud"):
+        if obs_mode not in OBS_MODES:
+            raise UnknownNameError("obs_mode", obs_mode, OBS_MODES)
+        self.obs_mode = obs_mode
         n_points = _positive_int("n_points", n_points)
         self.sensor = _sensor(sensor, sensor_noise_scale)
         self.control_period = _positive_float("control_period", control_period)
@@ -321,15 +339,25 @@ class JointAssemblyEnv(gym.Env):
             "qpos": spaces.Box(-lim, lim, shape=(6,), dtype=np.float64),
             "qvel": spaces.Box(-np.inf, np.inf, shape=(6,), dtype=np.float64),
             "gripper_gap": spaces.Box(0.0, 0.2, shape=(1,), dtype=np.float64),
-            "cloud_a": _cloud_space(n_points), "cloud_b": _cloud_space(n_points),
-            "visible_a": spaces.Discrete(2), "visible_b": spaces.Discrete(2),
         }
+        n_cam, (w, h) = len(self.cam_cfg.cameras), (self.cam_cfg.width, self.cam_cfg.height)
+        if obs_mode == "pointcloud":
+            obs.update(cloud_a=_cloud_space(n_points), cloud_b=_cloud_space(n_points),
+                       visible_a=spaces.Discrete(2), visible_b=spaces.Discrete(2))
+        elif obs_mode == "state":  # the objects' true poses: for learners that are handed the state, not a scan
+            obs.update(pose_a=_pose_space(), pose_b=_pose_space())
+        else:  # rgbd: each camera's colour and depth with its calibration (OpenCV convention)
+            obs.update(rgb=spaces.Box(0, 255, shape=(n_cam, h, w, 3), dtype=np.uint8),
+                       depth=spaces.Box(0.0, np.inf, shape=(n_cam, h, w), dtype=np.float32),
+                       intrinsics=spaces.Box(-np.inf, np.inf, shape=(n_cam, 3, 3), dtype=np.float64),
+                       extrinsics=spaces.Box(-np.inf, np.inf, shape=(n_cam, 4, 4), dtype=np.float64))
         if self.images:
             obs["image"] = spaces.Box(0, 255, shape=(240, 320, 3), dtype=np.uint8)
         self.observation_space = spaces.Dict(obs)
         self._setup = None
         self._scanner: Scanner | None = None
         self._renderer: mujoco.Renderer | None = None
+        self._rgbd_renderer: mujoco.Renderer | None = None
 
     def _obs(self) -> dict[str, np.ndarray]:
         s = self._setup.scene
@@ -338,16 +366,47 @@ class JointAssemblyEnv(gym.Env):
             "qpos": np.clip(s.data.qpos[ids.arm_qpos_adr], -2 * np.pi, 2 * np.pi).astype(np.float64),
             "qvel": s.data.qvel[ids.arm_dof_adr].astype(np.float64),
             "gripper_gap": np.clip([ids.pad_gap(s.model, s.data)], 0.0, 0.2).astype(np.float64),
-            **self._clouds.observe(self._scanner, self._rng_scan),
         }
+        if self.obs_mode == "pointcloud":
+            out.update(self._clouds.observe(self._scanner, self._rng_scan))
+        elif self.obs_mode == "state":
+            out.update(pose_a=_pose_vector(s.pose_a()), pose_b=_pose_vector(s.pose_b()))
+        else:
+            out.update(self._rgbd())
         if self.images:
             out["image"] = self._render_image()
         return out
 
     def _zero_obs(self) -> dict[str, np.ndarray]:
         out = {k: np.zeros(v.shape, v.dtype) for k, v in self.observation_space.spaces.items() if isinstance(v, spaces.Box)}
-        out.update(visible_a=np.int64(0), visible_b=np.int64(0))
+        out.update({k: np.int64(0) for k, v in self.observation_space.spaces.items() if isinstance(v, spaces.Discrete)})
+        for k in ("pose_a", "pose_b"):  # a valid pose: the identity quaternion
+            if k in out:
+                out[k][3] = 1.0
         return out
+
+    def _rgbd(self) -> dict[str, np.ndarray]:
+        """Every camera of the scan's config: colour (uint8), the sensor's depth [m] (0: no return), ``K`` [px] and
+        ``T_world_cam`` [m], both OpenCV's convention (``sim/perception.py``)."""
+        s, cfg = self._setup.scene, self.cam_cfg
+        w, h = cfg.width, cfg.height
+        if self._rgbd_renderer is None or self._rgbd_renderer.model is not s.model:
+            if self._rgbd_renderer is not None:
+                self._rgbd_renderer.close()
+            self._rgbd_renderer = _new_renderer(s.model, h, w)
+        depth_renderer = shared_renderer(s.model, h, w)
+        rgb, depth, K, T = [], [], [], []
+        for cam in self._scanner.cam_ids:
+            d, seg = depth_renderer.render(s.data, cam)
+            f, _, _ = camera_intrinsics(s.model, cam, w, h)
+            pos, mat = s.data.cam_xpos[cam].copy(), s.data.cam_xmat[cam].reshape(3, 3).copy()
+            measured, _, _, _ = sense(self.sensor, d.astype(np.float64), [], f, pos, mat, self._rng_scan)
+            depth.append(np.where(np.isfinite(measured) & (measured > 0), measured, 0.0).astype(np.float32))
+            self._rgbd_renderer.update_scene(s.data, camera=int(cam))
+            rgb.append(self._rgbd_renderer.render().copy())
+            K.append(camera_matrix_cv(s.model, cam, w, h))
+            T.append(camera_pose_cv(s.data, cam))
+        return {"rgb": np.stack(rgb), "depth": np.stack(depth), "intrinsics": np.stack(K), "extrinsics": np.stack(T)}
 
     def _render_image(self) -> np.ndarray:
         s = self._setup.scene
@@ -429,10 +488,10 @@ class JointAssemblyEnv(gym.Env):
         return self._render_image()
 
     def close(self):
-        for r in (self._scanner, self._renderer):
+        for r in (self._scanner, self._renderer, self._rgbd_renderer):
             if r is not None:
                 r.close()
-        self._scanner = self._renderer = None
+        self._scanner = self._renderer = self._rgbd_renderer = None
 
 
 def env_ids() -> list[str]:

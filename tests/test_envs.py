@@ -12,6 +12,7 @@ import pytest  # noqa: E402
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 from simassembly.envs import JointAssemblyEnv, env_ids  # noqa: E402
+from simassembly.errors import ConfigError  # noqa: E402
 from simassembly.eval.trial import ground_truth  # noqa: E402
 from simassembly.geometry import matrix_to_quat_wxyz  # noqa: E402
 from simassembly.tasks import task_names  # noqa: E402
@@ -130,3 +131,60 @@ def test_an_object_off_the_table_ends_the_joint_episode():
     assert terminated and not truncated and info["failure"] == "left_workspace" and info["left_workspace"] == "A"
     assert reward == 0.0 and not info["is_success"]
     env.close()
+
+
+# ----------------------------------------------------------------------------- observation modes
+@pytest.mark.slow
+@pytest.mark.parametrize("obs_mode", ["state", "rgbd"])
+def test_check_env_passes_for_every_observation_mode(obs_mode):
+    env = gym.make("simassembly/BreadJoint-v0", obs_mode=obs_mode, n_points=32).unwrapped
+    check_env(env, skip_render_check=True)
+    env.close()
+
+
+def test_the_state_mode_observes_the_true_poses_and_scans_nothing():
+    env = JointAssemblyEnv("cup", obs_mode="state")
+    try:
+        obs, _ = env.reset(seed=0)
+        assert set(obs) == {"qpos", "qvel", "gripper_gap", "pose_a", "pose_b"} and obs in env.observation_space
+        truth = ground_truth(env._setup.scene)
+        assert np.allclose(obs["pose_a"][:3], truth.T_world_a[:3, 3])
+        q = matrix_to_quat_wxyz(truth.T_world_b[:3, :3])
+        assert np.allclose(np.abs(obs["pose_b"][3:] @ q), 1.0)  # the same rotation (q and -q are one)
+    finally:
+        env.close()
+    with pytest.raises(ConfigError, match="obs_mode"):
+        JointAssemblyEnv("cup", obs_mode="pixels")
+
+
+@pytest.mark.slow
+def test_rgbd_depth_back_projected_with_its_calibration_lands_on_the_table():
+    """K and T_world_cam in OpenCV's convention: the depth pixels, back-projected, put the table top at z = 0."""
+    env = JointAssemblyEnv("cup", obs_mode="rgbd", sensor="ideal")
+    try:
+        obs, _ = env.reset(seed=0)
+        assert obs in env.observation_space and obs["rgb"].dtype == np.uint8 and obs["rgb"].max() > 0
+        for depth, K, T in zip(obs["depth"], obs["intrinsics"], obs["extrinsics"], strict=True):
+            v, u = np.nonzero(depth > 0)
+            z = depth[v, u].astype(float)
+            p_cam = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=1)
+            p_world = p_cam @ T[:3, :3].T + T[:3, 3]
+            on_table = np.abs(p_world[:, 2]) < 0.002
+            assert on_table.mean() > 0.3, on_table.mean()  # the table fills much of each view: a wrong K or
+            # a camera frame flipped the wrong way would tilt or scatter its plane off z = 0
+    finally:
+        env.close()
+
+
+@pytest.mark.slow
+def test_a_vector_env_of_the_joint_env_steps_its_copies_apart():
+    envs = gym.vector.SyncVectorEnv([lambda: JointAssemblyEnv("bread", obs_mode="state")] * 2)
+    try:
+        obs, info = envs.reset(seed=[0, 1])
+        assert obs["pose_a"].shape == (2, 7) and not np.allclose(obs["pose_a"][0], obs["pose_a"][1])
+        envs.action_space.seed(0)
+        for _ in range(3):
+            obs, reward, terminated, truncated, info = envs.step(envs.action_space.sample())
+            assert reward.shape == (2,) and obs["qpos"].shape == (2, 6) and not (terminated & truncated).any()
+    finally:
+        envs.close()

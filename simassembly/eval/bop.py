@@ -40,8 +40,6 @@ from ..tasks import TaskSpec
 
 DEPTH_SCALE = 0.1  # [mm] per unit of the uint16 depth PNG: 0.1 mm steps up to 6.55 m
 MAX_DEPTH_MM = 65535 * DEPTH_SCALE
-# the camera frame of BOP (OpenCV) in MuJoCo's (x right, y up, looking along -z)
-MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
 
 
 @dataclass(frozen=True)
@@ -54,12 +52,6 @@ class CameraView:
     depth_mm: np.ndarray  # (H,W) float [mm], 0 where the sensor measured nothing
     masks_visib: list[np.ndarray]  # per object (A, B): (H,W) bool
     masks_full: list[np.ndarray]
-
-
-def intrinsics_cv(f: float, width: int, height: int) -> np.ndarray:
-    """``cam_K`` of a MuJoCo camera of focal length ``f`` [px]: OpenCV puts the centre of pixel (0, 0) at (0, 0),
-    MuJoCo's back-projection (``perception.backproject``) at (0.5, 0.5)."""
-    return np.array([[f, 0.0, 0.5 * width - 0.5], [0.0, f, 0.5 * height - 0.5], [0.0, 0.0, 1.0]])
 
 
 def symmetries_info(sym: Symmetry) -> dict[str, list]:
@@ -96,7 +88,7 @@ def render_views(scene, sensor, rng: np.random.Generator, width: int, height: in
     """Every camera of ``cameras``: colour, the sensor's depth, visible and whole masks of A and B."""
     import mujoco
 
-    from ..sim.perception import camera_intrinsics, shared_renderer
+    from ..sim.perception import camera_intrinsics, camera_matrix_cv, camera_pose_cv, shared_renderer
     from ..sim.sensor import sense
 
     depth_renderer = shared_renderer(scene.model, height, width)
@@ -117,10 +109,9 @@ def render_views(scene, sensor, rng: np.random.Generator, width: int, height: in
             measured, _, _, _ = sense(sensor, depth.astype(np.float64), visib, f, pos, mat, rng)
             colour.update_scene(scene.data, camera=cam)
             rgb = colour.render().copy()
-            T_world_cam = np.eye(4)
-            T_world_cam[:3, :3], T_world_cam[:3, 3] = mat @ MJ_TO_CV, pos
             depth_mm = np.where(np.isfinite(measured) & (measured > 0), measured * 1000.0, 0.0)
-            views.append(CameraView(intrinsics_cv(f, width, height), invert_pose(T_world_cam), rgb, depth_mm, visib, full))
+            views.append(CameraView(camera_matrix_cv(scene.model, cam, width, height), invert_pose(camera_pose_cv(scene.data, cam)),
+                                    rgb, depth_mm, visib, full))
     finally:
         colour.close()
     return views
@@ -162,6 +153,8 @@ def write_bop(task: TaskSpec, split: str, n_shapes: int, out: Path, sensor_name:
         raise ConfigError(f"split {split!r}; valid choices: test, train")
     sensor = get_sensor(sensor_name, sensor_noise_scale)
     seeds = list(task.train_seeds if split == "train" else task.test_seeds)[:n_shapes]
+    if isinstance(n_shapes, bool) or not isinstance(n_shapes, int) or n_shapes < 1 or not seeds:
+        raise ConfigError(f"shapes {n_shapes!r}: must be an integer >= 1 (the {split} split has {len(seeds)} to give)")
     root = output_subdir(Path(out), task.name)
     models = output_subdir(root, "models")
     info: dict[str, dict] = {}
@@ -206,7 +199,7 @@ def write_bop(task: TaskSpec, split: str, n_shapes: int, out: Path, sensor_name:
         write_json_atomic(folder / "scene_camera.json", cams)
         write_json_atomic(folder / "scene_gt.json", gts)
         write_json_atomic(folder / "scene_gt_info.json", gt_infos)
-    K = next(iter(cams.values()))["cam_K"] if seeds else intrinsics_cv(1.0, width, height).reshape(-1).tolist()
+    K = next(iter(cams.values()))["cam_K"]  # the scene cameras share one fovy and size
     write_json_atomic(root / "camera.json", {"cx": K[2], "cy": K[5], "fx": K[0], "fy": K[4], "width": width, "height": height,
                                              "depth_scale": DEPTH_SCALE})
     write_json_atomic(models / "models_info.json", dict(sorted(info.items(), key=lambda kv: int(kv[0]))))

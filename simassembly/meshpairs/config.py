@@ -193,10 +193,10 @@ def parse_pair_config(text: str, where: str) -> PairConfig:
         else:
             errors.append(f"unit = {raw['unit']!r}; valid: {', '.join(UNITS)}")
     if "scale" in raw:
-        if _is_number(raw["scale"]) and float(raw["scale"]) > 0:
+        if _is_number(raw["scale"]) and 1e-6 <= float(raw["scale"]) <= 1e3:  # micrometres to kilometres per unit
             out["scale"] = float(raw["scale"])
         else:
-            errors.append(f"scale = {raw['scale']!r}: expected a positive number (file units -> metres)")
+            errors.append(f"scale = {raw['scale']!r}: expected a number in 1e-06..1000 (file units -> metres)")
     if "unit" in raw and "scale" in raw:
         errors.append("give unit or scale, not both")
     for k, choices in (("mount", MOUNTS), ("start", STARTS)):

@@ -76,6 +76,25 @@ def camera_intrinsics(model: mujoco.MjModel, cam_id: int, width: int, height: in
     return f, 0.5 * width, 0.5 * height
 
 
+#: OpenCV's camera frame (x right, y down, looking along +z) in MuJoCo's (x right, y up, looking along -z)
+MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
+
+
+def camera_matrix_cv(model: mujoco.MjModel, cam_id: int, width: int, height: int) -> np.ndarray:
+    """The (3,3) intrinsics ``K`` [px] of a MuJoCo camera in OpenCV's convention, which puts the centre of pixel
+    (0, 0) at (0, 0) (:func:`backproject` puts it at (0.5, 0.5))."""
+    f, cx, cy = camera_intrinsics(model, cam_id, width, height)
+    return np.array([[f, 0.0, cx - 0.5], [0.0, f, cy - 0.5], [0.0, 0.0, 1.0]])
+
+
+def camera_pose_cv(data: mujoco.MjData, cam_id: int) -> np.ndarray:
+    """``T_world_cam`` (4,4) [m] of a camera, its frame in OpenCV's convention (:data:`MJ_TO_CV`)."""
+    T = np.eye(4)
+    T[:3, :3] = data.cam_xmat[cam_id].reshape(3, 3) @ MJ_TO_CV
+    T[:3, 3] = data.cam_xpos[cam_id]
+    return T
+
+
 def backproject(depth: np.ndarray, mask: np.ndarray, f: float, cx: float, cy: float,
                 cam_pos: np.ndarray, cam_mat: np.ndarray) -> np.ndarray:
     """World points (M,3) of the masked pixels of a depth image [m] (depth along the camera's -z)."""
