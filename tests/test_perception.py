@@ -15,9 +15,9 @@ import pytest  # noqa: E402
 import trimesh  # noqa: E402
 
 from simassembly.bench_trial import reference_scan  # noqa: E402
+from simassembly.eval.scan_accuracy import SurfaceDistance  # noqa: E402
 from simassembly.eval.trial import setup_trial  # noqa: E402
 from simassembly.geometry import make_pose, rot_z  # noqa: E402
-from simassembly.meshpairs.surface import SurfaceDistance  # noqa: E402
 from simassembly.sim import offscreen  # noqa: E402
 from simassembly.sim.perception import CameraConfig, Scanner, release_renderers, scan_clouds  # noqa: E402
 from simassembly.sim.sensor import get_sensor  # noqa: E402
@@ -27,7 +27,7 @@ MEDIAN_MAX = 1e-3  # [m] the documented ~1 mm; measured <= 0.0001 mm on every ta
 P95_MAX = 2e-3  # [m] measured <= 0.001 mm; the worst single point 0.55 mm
 
 
-Surface = SurfaceDistance  # the suite's own surface-distance query (meshpairs/surface.py)
+Surface = SurfaceDistance  # the suite's own surface-distance query (eval/scan_accuracy.py)
 
 
 @functools.cache
@@ -42,7 +42,7 @@ def _scan(task: str):
 
 
 def on_surface(surface: Surface, points: np.ndarray) -> bool:
-    d = surface(points)
+    d = surface.distance(points)
     return bool(np.median(d) < MEDIAN_MAX and np.percentile(d, 95) < P95_MAX)
 
 
@@ -50,7 +50,7 @@ def test_surface_distance_is_exact_on_a_box():
     box = trimesh.creation.box(extents=[0.1, 0.06, 0.04])
     points = np.array([[0.0, 0.0, 0.02], [0.05, 0.01, 0.0], [0.0, 0.0, 0.05], [0.08, 0.0, 0.0], [0.0, 0.0, 0.0],
                        [0.06, 0.04, 0.0]])
-    np.testing.assert_allclose(Surface(box)(points), [0.0, 0.0, 0.03, 0.03, 0.02, np.hypot(0.01, 0.01)], atol=1e-12)
+    np.testing.assert_allclose(Surface(box).distance(points), [0.0, 0.0, 0.03, 0.03, 0.02, np.hypot(0.01, 0.01)], atol=1e-12)
 
 
 @pytest.mark.slow  # seconds of scans or meshes: the everyday tier stays under a minute
@@ -61,7 +61,7 @@ def test_clouds_lie_on_the_true_surfaces(task):
     assert cloud_a.shape == (n, 3) and cloud_b.shape == (n, 3)
     assert np.all(np.isfinite(cloud_a)) and np.all(np.isfinite(cloud_b))
     for name, cloud, surface in (("A", cloud_a, surface_a), ("B", cloud_b, surface_b)):
-        d = surface(cloud)
+        d = surface.distance(cloud)
         median, p95 = np.median(d), np.percentile(d, 95)
         assert median < MEDIAN_MAX and p95 < P95_MAX, f"{task} {name}: median {median * 1e3:.3f} mm, 95th pct {p95 * 1e3:.3f} mm"
 

@@ -157,13 +157,14 @@ def test_run_writes_videos_of_a_served_policy_inside_the_video_folder(tmp_path):
 
 # ----------------------------------------------------------------------------- the results file
 @pytest.mark.parametrize("target", ["/dev/stdout", "/dev/stderr", "/proc/self/fd/1", "/dev/fd/1"])
-def test_a_results_file_that_is_a_stream_is_refused(tmp_path, target):
-    proc = subprocess.run([sys.executable, "-m", "simassembly.run", "--task", "bread", "--trials", "1", "--out", target],
-                          capture_output=True, text=True, timeout=120, cwd=tmp_path,
-                          env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)})
-    assert proc.returncode == 2 and "not a file" in proc.stderr, proc.stderr
+def test_a_results_file_that_is_a_stream_is_refused(target, capsys):
+    from simassembly.run import main as run_main
+
+    assert run_main(["--task", "bread", "--trials", "1", "--out", target]) == 2
+    assert "not a file" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # a process of its own, whose stdout is the file
 def test_a_results_file_that_is_where_stdout_goes_is_refused(tmp_path):
     printed = tmp_path / "out.txt"
     printed.write_text("kept\n")

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from simassembly.errors import ConfigError, UnknownNameError
-from simassembly.meshpairs.surface import SurfaceDistance
+from simassembly.eval.scan_accuracy import SurfaceDistance
 from simassembly.sim import perception
 from simassembly.sim.perception import CameraConfig, scan_clouds
 from simassembly.sim.sensor import (
@@ -407,8 +407,8 @@ def test_realistic_scan_is_seeded_and_the_filter_keeps_points_near_the_surface()
     surface_b = SurfaceDistance(setup.pair.b.mesh.copy().apply_transform(scene.pose_b()))
     unfiltered = replace(REALISTIC, depth_filter=DepthFilter(), extrinsic_translation_m=0.0, extrinsic_rotation_rad=0.0)
     filtered = replace(unfiltered, depth_filter=REALISTIC.depth_filter)
-    d_raw = surface_b(scan_clouds(scene, CameraConfig(sensor=unfiltered), np.random.default_rng(0))[1])
-    d_flt = surface_b(scan_clouds(scene, CameraConfig(sensor=filtered), np.random.default_rng(0))[1])
+    d_raw = surface_b.distance(scan_clouds(scene, CameraConfig(sensor=unfiltered), np.random.default_rng(0))[1])
+    d_flt = surface_b.distance(scan_clouds(scene, CameraConfig(sensor=filtered), np.random.default_rng(0))[1])
     assert d_flt.max() < 0.5 * d_raw.max()  # flying pixels gone
     assert np.percentile(d_flt, 95) < np.percentile(d_raw, 95)
     assert np.median(d_flt) < 1.5e-3 and np.percentile(d_flt, 95) < 5e-3  # [m] 1.45 mm axial noise at 1 m

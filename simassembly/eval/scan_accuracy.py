@@ -12,12 +12,35 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
 
-from ..meshpairs.surface import SurfaceDistance
 from ..seeding import scan_rng
 from ..sim.sensor import SensorModel
 from ..tasks import TaskSpec
 from .trial import setup_trial
+
+
+class SurfaceDistance:
+    """A mesh's surface for distance queries: a dense surface sample (every face's centre included) in a k-d tree.
+
+    :meth:`distance` is the exact point-to-triangle distance to the faces under the ``k`` nearest samples, so it
+    is never below the true distance and equals it unless the nearest face is not among them (trimesh's exact
+    query needs the optional ``rtree`` package)."""
+
+    def __init__(self, mesh: trimesh.Trimesh, n_samples: int = 50_000):
+        samples, faces = trimesh.sample.sample_surface(mesh, n_samples, seed=0)
+        self.mesh = mesh
+        self.triangles = mesh.triangles
+        self.faces = np.concatenate([faces, np.arange(len(mesh.faces))])
+        self.tree = cKDTree(np.concatenate([samples, mesh.triangles_center]))
+
+    def distance(self, points: np.ndarray, k: int = 8) -> np.ndarray:
+        """Distance [m] (N,) from each point (N,3) [m] to the surface."""
+        _, idx = self.tree.query(points, k=k)
+        repeated = np.repeat(points, k, axis=0)
+        closest = trimesh.triangles.closest_point(self.triangles[self.faces[idx].ravel()], repeated)
+        return np.linalg.norm(closest - repeated, axis=1).reshape(len(points), k).min(axis=1)
 
 
 @dataclass(frozen=True)
@@ -54,8 +77,8 @@ def scan_accuracy(task: TaskSpec, sensors: Mapping[str, SensorModel], seeds: Ite
             raw_a, raw_b = scanner.raw_clouds(scan_rng(seed))
             cloud_a, cloud_b = scanner.scan(scan_rng(seed))
             da, db, na, nb = dist[name]
-            da.append(surface_a(cloud_a))
-            db.append(surface_b(cloud_b))
+            da.append(surface_a.distance(cloud_a))
+            db.append(surface_b.distance(cloud_b))
             na.append(len(raw_a))
             nb.append(len(raw_b))
     rows = []
