@@ -29,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench-pool": ("bench_pool", "throughput of a pool of workers against one process"),
     "bench-soak": ("bench_soak", "memory and file handles over many trials in one process"),
     "bench-scan-accuracy": ("bench_scan_accuracy", "how far the camera clouds lie from the true surfaces"),
+    "view": ("view", "MuJoCo's viewer at a trial's start, or a trial played as it runs"),
     "bench-serve": ("bench_serve", "what strangers cost a policy server: memory for a large frame, idle connections"),
 }
 EXIT_BAD_INPUT = 2
