@@ -26,7 +26,11 @@ every camera keeps its last seen cloud, zeros before it was ever seen, and its
 the clouds above), ``"state"`` (``pose_a``, ``pose_b``: each object's true pose ``[x, y, z [m], qw, qx, qy, qz]``,
 no scan at all) or ``"rgbd"`` (per scan camera, stacked: ``rgb`` (C,H,W,3) uint8, ``depth`` (C,H,W) float32 [m]
 as the sensor measures it, 0 where it returns nothing, ``intrinsics`` ``K`` (C,3,3) [px] and ``extrinsics``
-``T_world_cam`` (C,4,4) [m], both in OpenCV's convention). Success is the suite's own: :func:`check_trial` (pads open wider
+``T_world_cam`` (C,4,4) [m], both in OpenCV's convention). ``control_mode="ee_delta"`` replaces the joint targets
+with ``[dx, dy, dz [m], drx, dry, drz [rad], gripper]``: the TCP moved by ``d*`` in the world frame and turned by the
+rotation vector ``dr*`` about itself (at most 2 cm and 0.2 rad a step), solved to joint targets by mink from the
+arm's joints now; a target IK cannot reach (or that would put the gripper into the table) holds the arm and sets
+``info["ik_failed"]``. Success is the suite's own: :func:`check_trial` (pads open wider
 than A's widest grasp and clear of A, A at rest, pose and predicate) passing at
 the end of every step for the task's ``settle_s`` of simulated time. Reward 1.0
 and termination then; an object that leaves the workspace (off the table, :func:`left_workspace`) or physics
@@ -77,6 +81,9 @@ MIN_QUAT_NORM = 1e-6
 POSE_ACTION_NAMES = tuple(f"{v}_{o}.{c}" for o in "ab" for v, cs in (("p", "xyz"), ("q", "wxyz")) for c in cs)
 JOINT_ACTION_NAMES = tuple(f"q_target[{i}]" for i in range(6)) + ("gripper",)
 OBS_MODES = ("pointcloud", "state", "rgbd")  # the joint level's observations; pointcloud: what the pose policies see
+CONTROL_MODES = ("joint", "ee_delta")  # joint targets, or a TCP displacement solved to joint targets by mink
+EE_DELTA_MAX = (0.02, 0.2)  # [m], [rad] the largest TCP translation and rotation one ee_delta step may ask for
+EE_ACTION_NAMES = ("dx", "dy", "dz", "drx", "dry", "drz", "gripper")
 
 
 def _cloud_space(n: int) -> spaces.Box:
@@ -136,7 +143,8 @@ def validate_action(action: Any, space: spaces.Box, names: tuple[str, ...]) -> n
         i = int(bad[0])
         raise ActionError(f"action[{i}] ({names[i]}) = {a[i]}: not finite; every component must be a finite number")
     low, high = space.low.astype(np.float64), space.high.astype(np.float64)
-    out = np.flatnonzero((a < low) | (a > high))
+    cast = a.astype(space.dtype)  # compared as the space stores its bounds: 0.02 is inside a float32 bound of 0.02
+    out = np.flatnonzero((cast < space.low) | (cast > space.high))
     if len(out):
         i = int(out[0])
         raise ActionError(f"action[{i}] ({names[i]}) = {a[i]:.6g}: outside the action space's bounds "
@@ -309,10 +317,13 @@ class JointAssemblyEnv(gym.Env):
 
     def __init__(self, task: str, n_points: int = 256, control_period: float = 0.1, max_steps: int = JOINT_MAX_STEPS,
                  images: bool = False, split: str = "test", render_mode: str | None = None, reward: str = "sparse",
-                 sensor: str = DEFAULT_SENSOR, sensor_noise_scale: float = 1.0, obs_mode: str = "pointcloud"):
+                 sensor: str = DEFAULT_SENSOR, sensor_noise_scale: float = 1.0, obs_mode: str = "pointcloud",
+                 control_mode: str = "joint"):
         if obs_mode not in OBS_MODES:
             raise UnknownNameError("obs_mode", obs_mode, OBS_MODES)
-        self.obs_mode = obs_mode
+        if control_mode not in CONTROL_MODES:
+            raise UnknownNameError("control_mode", control_mode, CONTROL_MODES)
+        self.obs_mode, self.control_mode = obs_mode, control_mode
         n_points = _positive_int("n_points", n_points)
         self.sensor = _sensor(sensor, sensor_noise_scale)
         self.control_period = _positive_float("control_period", control_period)
@@ -334,7 +345,17 @@ class JointAssemblyEnv(gym.Env):
         self.cam_cfg = CameraConfig(width=160, height=120, n_points=n_points, cameras=("cam_left", "cam_right"),
                                     sensor=self.sensor, registration=None)
         lim = 2 * np.pi
-        self.action_space = spaces.Box(low=np.array([-lim] * 6 + [0.0], np.float32), high=np.array([lim] * 6 + [1.0], np.float32))
+        if control_mode == "joint":
+            self.action_space = spaces.Box(low=np.array([-lim] * 6 + [0.0], np.float32), high=np.array([lim] * 6 + [1.0], np.float32))
+            self._action_names = JOINT_ACTION_NAMES
+        else:
+            dp, dr = EE_DELTA_MAX
+            self.action_space = spaces.Box(low=np.array([-dp] * 3 + [-dr] * 3 + [0.0], np.float32),
+                                           high=np.array([dp] * 3 + [dr] * 3 + [1.0], np.float32))
+            self._action_names = EE_ACTION_NAMES
+            from .control.ik import IKSolver
+
+            self._ik = IKSolver(self.task)
         obs = {
             "qpos": spaces.Box(-lim, lim, shape=(6,), dtype=np.float64),
             "qvel": spaces.Box(-np.inf, np.inf, shape=(6,), dtype=np.float64),
@@ -384,6 +405,21 @@ class JointAssemblyEnv(gym.Env):
             if k in out:
                 out[k][3] = 1.0
         return out
+
+    def _ee_target(self, dp: np.ndarray, drot: np.ndarray) -> np.ndarray | None:
+        """Arm joint targets [rad] that move the TCP by ``dp`` [m] (world frame) and turn it by the rotation vector
+        ``drot`` [rad] (world axes, about the TCP), solved by mink from the arm's joints now; None when IK fails."""
+        from .geometry import axis_angle_to_matrix
+
+        s = self._setup.scene
+        tcp = s.robot_ids.tcp_site
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = s.data.site_xmat[tcp].reshape(3, 3), s.data.site_xpos[tcp]
+        angle = float(np.linalg.norm(drot))
+        R = axis_angle_to_matrix(drot / angle, angle) if angle > 1e-12 else np.eye(3)
+        target = np.eye(4)
+        target[:3, :3], target[:3, 3] = R @ T[:3, :3], T[:3, 3] + dp
+        return self._ik.solve(target, s.data.qpos[s.robot_ids.arm_qpos_adr].copy())
 
     def _rgbd(self) -> dict[str, np.ndarray]:
         """Every camera of the scan's config: colour (uint8), the sensor's depth [m] (0: no return), ``K`` [px] and
@@ -444,11 +480,21 @@ class JointAssemblyEnv(gym.Env):
         out = self._step(action)
         if out[2] or out[3]:
             self._ended = "terminated" if out[2] else "truncated"
+        if self.control_mode == "ee_delta":
+            out[4]["ik_failed"] = self._last_ik_failed
         return out
 
     def _step(self, action):
         # validated before anything moves: a bad action raises and the step is not counted
-        a = validate_action(action, self.action_space, JOINT_ACTION_NAMES)
+        a = validate_action(action, self.action_space, self._action_names)
+        ik_failed = False
+        if self.control_mode == "ee_delta":
+            q_target = self._ee_target(a[:3], a[3:6])
+            ik_failed = q_target is None
+            if ik_failed:  # out of reach, or the gripper would meet the table: the arm holds where it is
+                q_target = self._setup.scene.data.qpos[self._setup.scene.robot_ids.arm_qpos_adr].copy()
+            a = np.concatenate([q_target, a[6:]])
+        self._last_ik_failed = ik_failed
         g = robot.GRIPPER_OPEN + float(a[6]) * (robot.GRIPPER_CLOSED - robot.GRIPPER_OPEN)
         n = max(1, int(round(self.control_period / self._executor.control_dt)))
         unstable = None

@@ -188,3 +188,52 @@ def test_a_vector_env_of_the_joint_env_steps_its_copies_apart():
             assert reward.shape == (2,) and obs["qpos"].shape == (2, 6) and not (terminated & truncated).any()
     finally:
         envs.close()
+
+
+# ----------------------------------------------------------------------------- end-effector control
+def test_an_ee_delta_step_moves_the_tcp_by_what_it_asks():
+    from scipy.spatial.transform import Rotation
+
+    env = JointAssemblyEnv("bread", obs_mode="state", control_mode="ee_delta", control_period=0.3)
+    try:
+        env.reset(seed=0)
+        s = env._setup.scene
+        tcp = s.robot_ids.tcp_site
+        p0, R0 = s.data.site_xpos[tcp].copy(), s.data.site_xmat[tcp].reshape(3, 3).copy()
+        *_, info = env.step(np.array([0.02, -0.01, 0.02, 0.0, 0.0, 0.2, 0.0]))  # the space's bounds are inside it
+        assert info["ik_failed"] is False
+        assert np.allclose(s.data.site_xpos[tcp] - p0, [0.02, -0.01, 0.02], atol=1e-3)
+        turn = Rotation.from_matrix(s.data.site_xmat[tcp].reshape(3, 3) @ R0.T).as_rotvec()
+        assert np.allclose(turn, [0.0, 0.0, 0.2], atol=0.01)
+    finally:
+        env.close()
+    with pytest.raises(ConfigError, match="control_mode"):
+        JointAssemblyEnv("bread", control_mode="torque")
+
+
+@pytest.mark.slow
+def test_an_unreachable_ee_delta_holds_the_arm_and_says_so():
+    env = JointAssemblyEnv("bread", obs_mode="state", control_mode="ee_delta", control_period=0.1, max_steps=200)
+    try:
+        env.reset(seed=0)
+        failed = None
+        for i in range(150):  # straight out along +x, 2 cm a step: past the UR5e's reach well before 150 steps
+            *_, terminated, truncated, info = env.step(np.array([0.02, 0, 0, 0, 0, 0, 0.0]))
+            if info["ik_failed"]:
+                failed = i
+                break
+            assert not (terminated or truncated)
+        assert failed is not None
+        s = env._setup.scene
+        q = s.data.qpos[s.robot_ids.arm_qpos_adr].copy()
+        env.step(np.array([0.02, 0, 0, 0, 0, 0, 0.0]))
+        assert np.allclose(s.data.qpos[s.robot_ids.arm_qpos_adr], q, atol=0.02)  # held, not flung
+    finally:
+        env.close()
+
+
+@pytest.mark.slow
+def test_check_env_passes_for_ee_delta_control():
+    env = gym.make("simassembly/PlugJoint-v0", obs_mode="state", control_mode="ee_delta").unwrapped
+    check_env(env, skip_render_check=True)
+    env.close()
