@@ -15,7 +15,7 @@ import simassembly
 ROOT = pathlib.Path(simassembly.__file__).parent
 FRONT_ENDS = {
     "run", "compare", "regress", "train", "train_baselines", "bench_trial", "bench_pose", "dataset",
-    "scene", "serve", "sweep", "bench_scan_accuracy", "bench_pool", "bench_soak", "pairs", "__main__",
+    "scene", "serve", "sweep", "bench_scan_accuracy", "bench_pool", "bench_soak", "bench_serve", "pairs", "view", "__main__",
 }
 
 
