@@ -123,7 +123,7 @@ def test_the_command_lists_and_dispatches_every_module(capsys):
         assert f"  {name} " in listed and (REPO / "simassembly" / f"{module}.py").is_file()
     shipped = {p.stem for p in (REPO / "simassembly").glob("*.py")} - {"__init__", "__main__", "api", "cli", "errors", "geometry",
                                                                      "hardware", "outputs", "plugins", "pointclouds", "provenance",
-                                                                     "seeding", "envs"}
+                                                                     "seeding", "envs", "dm_envs"}
     assert shipped == {module for module, _ in COMMANDS.values()}  # every front end has a command
     assert command_main(["frobnicate"]) == 2 and "valid choices: run, compare" in capsys.readouterr().err
     assert command_main(["run", "--task", "nosuch", "--policy", "oracle"]) == 2
