@@ -90,14 +90,18 @@ def _cloud_space(n: int) -> spaces.Box:
     return spaces.Box(low=-10.0, high=10.0, shape=(n, 3), dtype=np.float32)
 
 
+_POSE_LOW = np.array([-10.0] * 3 + [-1.0] * 4)  # a body pose as [x, y, z [m], qw, qx, qy, qz] (world frame)
+_POSE_HIGH = np.array([10.0] * 3 + [1.0] * 4)
+
+
 def _pose_space() -> spaces.Box:
     """A body pose as ``[x, y, z [m], qw, qx, qy, qz]`` (world frame)."""
-    return spaces.Box(low=np.array([-10.0] * 3 + [-1.0] * 4), high=np.array([10.0] * 3 + [1.0] * 4), dtype=np.float64)
+    return spaces.Box(low=_POSE_LOW, high=_POSE_HIGH, dtype=np.float64)
 
 
 def _pose_vector(T: np.ndarray) -> np.ndarray:
     """``[x, y, z, qw, qx, qy, qz]`` of a 4x4 pose, clipped into :func:`_pose_space` (a flung object stays inside it)."""
-    return np.clip(np.concatenate([T[:3, 3], matrix_to_quat_wxyz(T[:3, :3])]), _pose_space().low, _pose_space().high)
+    return np.clip(np.concatenate([T[:3, 3], matrix_to_quat_wxyz(T[:3, :3])]), _POSE_LOW, _POSE_HIGH)
 
 
 # ------------------------------------------------------------------ validation

@@ -146,6 +146,7 @@ def write_bop(task: TaskSpec, split: str, n_shapes: int, out: Path, sensor_name:
               progress: bool = True) -> Path:
     """Write the BOP dataset of ``task``'s first ``n_shapes`` shapes of ``split`` under ``out/<task>/``; returns
     that folder. ``width`` x ``height`` [px]: the images' size. ``seed``: the scenes' pose draws."""
+    from ..sim.offscreen import ensure_buffer
     from ..sim.scene import CAMERAS, build_scene
     from ..sim.sensor import get_sensor
 
@@ -204,12 +205,6 @@ def write_bop(task: TaskSpec, split: str, n_shapes: int, out: Path, sensor_name:
                                              "depth_scale": DEPTH_SCALE})
     write_json_atomic(models / "models_info.json", dict(sorted(info.items(), key=lambda kv: int(kv[0]))))
     return root
-
-
-def ensure_buffer(model, width: int, height: int) -> None:
-    """Grow the model's offscreen buffer to ``width`` x ``height`` [px] (it sizes the render target only)."""
-    vis = model.vis.global_
-    vis.offwidth, vis.offheight = max(vis.offwidth, width), max(vis.offheight, height)
 
 
 def read_pose(entry: dict) -> np.ndarray:

@@ -271,6 +271,13 @@ def hidden_geoms(model: mujoco.MjModel, data: mujoco.MjData, scene: mujoco.MjvSc
     return [index[k] for k in np.flatnonzero(skip)], np.concatenate([lo, hi])
 
 
+def ensure_buffer(model: mujoco.MjModel, width: int, height: int) -> None:
+    """Grow ``model``'s offscreen buffer to at least ``width`` x ``height`` [px] (it sizes render targets only, never
+    the physics)."""
+    vis = model.vis.global_
+    vis.offwidth, vis.offheight = max(vis.offwidth, width), max(vis.offheight, height)
+
+
 class DepthSegmentationRenderer:
     """Depth and segmentation images of one model's fixed cameras, drawn in the process's shared context.
 

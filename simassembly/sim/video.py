@@ -160,8 +160,9 @@ class TrialVideo:
         import mujoco
 
         if self._renderer is None:
-            vis = scene.model.vis.global_  # offscreen buffer size only: no effect on the physics
-            vis.offwidth, vis.offheight = max(vis.offwidth, self.spec.width), max(vis.offheight, self.spec.height)
+            from .offscreen import ensure_buffer  # mujoco's GL side, loaded with the first frame
+
+            ensure_buffer(scene.model, self.spec.width, self.spec.height)
             scene.model.vis.quality.offsamples = self.spec.msaa
             self._renderer = mujoco.Renderer(scene.model, height=self.spec.height, width=self.spec.width)
             self._tcp = scene.robot_ids.tcp_site
